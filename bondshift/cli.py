@@ -1,0 +1,108 @@
+"""The ``bondshift`` command line.
+
+Every error a user can cause ends in one readable line on stderr and a non-zero exit code;
+``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+
+from . import __version__
+from .models import available_models, load_model
+
+app = typer.Typer(
+    name="bondshift",
+    help="Bond graphs to gear-shift controllers: derive, generate code, simulate and control.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_state = {"debug": False}
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"bondshift {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks instead of one-line errors.")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    _state["debug"] = debug
+
+
+@app.command()
+def demo() -> None:
+    """Run the main demo: derive and print the equations of an example bond graph.
+
+    Example: ``bondshift demo``
+    """
+    from .demo import run_demo
+
+    run_demo()
+
+
+@app.command()
+def derive(
+    model: Annotated[str, typer.Argument(help="Model name (see `bondshift models`).")],
+    latex: Annotated[bool, typer.Option("--latex", help="Print the equations as LaTeX.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON document instead of text.")] = False,
+) -> None:
+    """Assign causality and derive the state equations of a model.
+
+    Examples: ``bondshift derive dc-motor-gear``, ``bondshift derive mass-spring-damper --json``
+    """
+    from .report import model_report
+
+    typer.echo(model_report(load_model(model), latex=latex, as_json=as_json))
+
+
+@app.command("models")
+def list_models() -> None:
+    """List the models that `derive` knows."""
+    for name, doc in available_models().items():
+        typer.echo(f"{name:24s} {doc}")
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` on one line (multi-problem errors joined with ';')."""
+    message = exc.one_line() if hasattr(exc, "one_line") else " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {message}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except typer.Exit as exc:
+        return exc.exit_code
+    except SystemExit as exc:  # click's own usage errors
+        return int(exc.code or 0)
+    except Exception as exc:  # one readable line, never a traceback (unless --debug)
+        if _state["debug"] or "--debug" in (argv if argv is not None else sys.argv):
+            raise
+        if hasattr(exc, "show") and hasattr(exc, "exit_code"):  # the CLI framework's usage errors
+            exc.show()
+            return exc.exit_code
+        if type(exc).__name__ == "Abort":
+            return 130
+        typer.echo(f"error: {one_line(exc)}", err=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["app", "main"]

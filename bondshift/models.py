@@ -1,0 +1,39 @@
+"""The models the command line knows by name."""
+
+from __future__ import annotations
+
+from bondgraph import BondGraph
+from bondgraph.library import EXAMPLES
+
+
+class UnknownModelError(KeyError, ValueError):
+    """A model name that is not registered."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def available_models() -> dict[str, str]:
+    """Name -> one-line description of every model ``derive`` can load."""
+    out = {}
+    for name, factory in _registry().items():
+        out[name] = (factory.__doc__ or "").strip().splitlines()[0]
+    return out
+
+
+def _registry():
+    reg = dict(EXAMPLES)
+    try:  # the gearbox layer registers its models when present
+        from gearbox_models.registry import MODELS
+    except ImportError:
+        MODELS = {}
+    reg.update(MODELS)
+    return reg
+
+
+def load_model(name: str) -> BondGraph:
+    """Build the bond graph registered as ``name``."""
+    reg = _registry()
+    if name not in reg:
+        raise UnknownModelError(f"unknown model {name!r}; choose one of {', '.join(sorted(reg))}")
+    return reg[name]()
