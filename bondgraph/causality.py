@@ -116,6 +116,10 @@ class _Assigner:
         self.origin: dict[str, str] = {}
         self.trail: list[str] = []
         self.conflicts: list[str] = []
+        # element -> the conflict reported there; a conflicted element is not checked again, so
+        # one clash is reported once and not again through every later choice near it
+        self.conflicted: dict[str, str] = {}
+        self._where: dict[str, str] = {}  # conflict message -> the element where it was found
 
     def set(self, bond: Bond, setter: str, origin: str) -> None:
         self.setter[bond.name] = setter
@@ -138,10 +142,13 @@ class _Assigner:
         found: list[str] = []
         while queue:
             name = queue.popleft()
+            if name in self.conflicted:
+                continue
             el = self.g.elements[name]
             bonds = self.g.bonds_of(name)
             problem = self.check_one_port(el, bonds)
             if problem:
+                self._where[problem] = name
                 found.append(problem)
                 continue
             allowed = _allowed_self_counts(el, len(bonds))
@@ -151,7 +158,9 @@ class _Assigner:
             open_ = [b for b in bonds if b.name not in self.setter]
             feasible = [c for c in allowed if len(own) <= c <= len(own) + len(open_)]
             if not feasible:
-                found.append(self.junction_conflict(el, bonds, allowed, len(own)))
+                problem = self.junction_conflict(el, bonds, allowed, len(own))
+                self._where[problem] = name
+                found.append(problem)
                 continue
             if len(feasible) != 1 or not open_:
                 continue
@@ -166,6 +175,16 @@ class _Assigner:
                 self.set(b, who, origin)
                 queue.append(b.other(name).element)
         return found
+
+    def accept(self, found: list[str]) -> list[str]:
+        """Record conflicts that stand; returns those at elements not already in conflict."""
+        new = []
+        for problem in found:
+            where = self._where.get(problem, problem)
+            if where not in self.conflicted:
+                self.conflicted[where] = problem
+                new.append(problem)
+        return new
 
     def check_one_port(self, el: Element, bonds: tuple[Bond, ...]) -> str | None:
         if not isinstance(el, (Se, Sf)) or not bonds:
@@ -189,16 +208,37 @@ class _Assigner:
         return None
 
     def junction_conflict(self, el: Element, bonds, allowed, own: int) -> str:
-        what = {"0": "effort", "1": "flow"}.get(el.kind, "causality")
+        name = el.name
+        assigned = [b for b in bonds if b.name in self.setter]
+        if isinstance(el, (ZeroJunction, OneJunction)):
+            zero = isinstance(el, ZeroJunction)
+            what = "effort" if zero else "flow"
+            # a neighbour imposes the effort of a 0-junction, or the flow of a 1-junction
+            imposing = [b for b in assigned if (self.setter[b.name] != name) == zero]
+            if len(imposing) > 1:
+                sources = "effort sources" if zero else "flow sources"
+                return (
+                    f"{el.kind}-junction {name!r}: its {what} is imposed by more than one bond: "
+                    + ", ".join(f"{b.name} (from {self.origin[b.name]!r})" for b in imposing)
+                    + f"; two {sources} (or a source and a locked element) fix the same {what}, remove one "
+                    "or put a storage or R element between them"
+                )
+            return (
+                f"{el.kind}-junction {name!r}: no bond imposes its {what} (bonds "
+                + ", ".join(f"{b.name} (from {self.origin[b.name]!r})" for b in assigned)
+                + f"); its {what} is undetermined, connect a storage or R element that can set it"
+            )
         detail = ", ".join(
-            f"{b.name} (set by {self.setter[b.name]!r}, from {self.origin[b.name]!r})"
-            for b in bonds
-            if b.name in self.setter
+            f"{b.name} (effort set by {self.setter[b.name]!r}, from {self.origin[b.name]!r})" for b in assigned
         )
-        kind = f"{el.kind}-junction" if el.kind in "01" else el.kind
+        rule = (
+            "a TF passes the effort through one port and the flow through the other"
+            if isinstance(el, TF)
+            else "a GY takes the flow at both ports or the effort at both"
+        )
         return (
-            f"{kind} {el.name!r}: its {what} is imposed by more than one bond (or by none): {detail}; "
-            "two sources (or a source and a locked element) fix the same variable"
+            f"{el.kind} {name!r}: inconsistent causality at its ports: {detail}; {rule}: two sources "
+            "(or a source and a locked element) fix the same variable on its two sides"
         )
 
 
@@ -225,12 +265,50 @@ def _choose(a: _Assigner, el: Element, first_setter: str, second_setter: str) ->
 def assign_causality(graph: BondGraph) -> CausalGraph:
     """Assign causality to every bond of ``graph`` (switched elements already resolved).
 
+    Greedy SCAP can give a storage element integral causality although closed zero-order
+    loops (e.g. two planetary meshes joined by a locked clutch) determine its flow; the
+    loops then cannot be closed.  In that case the assignment is repeated with storage
+    elements moved to derivative causality, fewest moves first (newest choices first),
+    and the first complete, consistent assignment is returned.  A complete consistent
+    assignment expresses every flow through the integral-causality ones, so its state
+    count is the true number of independent storage variables.
+
     Raises
     ------
     CausalityError
         Listing every conflict (two flow sources on a 1-junction, two effort sources on a
-        0-junction, a switched element left unresolved, ...).
+        0-junction, locks that contradict each other, a switched element left unresolved).
     """
+    try:
+        return _assign_once(graph, frozenset())
+    except CausalityError as exc:
+        if not getattr(exc, "integral_states", None):
+            raise
+        first = exc
+    queue = [(frozenset(), first.integral_states)]
+    tried = {frozenset()}
+    attempts = 0
+    while queue and attempts < _REPAIR_LIMIT:
+        forced, states = queue.pop(0)
+        for s in reversed(states):
+            candidate = forced | {s}
+            if candidate in tried:
+                continue
+            tried.add(candidate)
+            attempts += 1
+            try:
+                return _assign_once(graph, candidate)
+            except CausalityError as exc:
+                if getattr(exc, "integral_states", None):
+                    queue.append((candidate, exc.integral_states))
+    raise first
+
+
+_REPAIR_LIMIT = 64
+
+
+def _assign_once(graph: BondGraph, forced_derivative: frozenset[str]) -> CausalGraph:
+    """One SCAP pass; storage in ``forced_derivative`` is not offered integral causality."""
     from .elements import Switched
 
     unresolved = [e.name for e in graph.of_kind(Switched)]
@@ -242,21 +320,21 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
         )
     a = _Assigner(graph)
     conflicts: list[str] = []
-    # 1. sources
+    # 1. sources: every source's own bond first, then the consequences, so that two sources
+    # fixing the same variable meet at one junction and are reported there once, by name
+    fixed: list[Se | Sf] = []
     for el in graph.of_kind(Se, Sf):
         b = graph.bonds_of(el.name)[0]
-        if b.name in a.setter:
+        if b.name in a.setter:  # two sources bonded directly to each other
             problem = a.check_one_port(el, (b,))
             if problem:
-                conflicts.append(problem)
+                a._where[problem] = el.name
+                conflicts.extend(a.accept([problem]))
             continue
-        setter = el.name if isinstance(el, Se) else b.other(el.name).element
-        mark = len(a.trail)
-        found = a.try_assign(b, setter, el.name)
-        if found:
-            conflicts.extend(found)
-            a.rollback(mark)
-            a.set(b, setter, el.name)  # keep the source's own causality, report the clash once
+        a.set(b, el.name if isinstance(el, Se) else b.other(el.name).element, el.name)
+        fixed.append(el)
+    for el in fixed:
+        conflicts.extend(a.accept(a.propagate([graph.bonds_of(el.name)[0].other(el.name).element], el.name)))
     # 2. storage
     storage: dict[str, str] = {}
     for name in _storage_order(graph):
@@ -265,7 +343,8 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
         integral_setter = b.other(name).element if isinstance(el, I) else name
         derivative_setter = name if isinstance(el, I) else b.other(name).element
         if b.name not in a.setter:
-            conflicts.extend(_choose(a, el, integral_setter, derivative_setter))
+            first = derivative_setter if name in forced_derivative else integral_setter
+            conflicts.extend(a.accept(_choose(a, el, first, derivative_setter)))
         if b.name in a.setter:
             storage[name] = INTEGRAL if a.setter[b.name] == integral_setter else DERIVATIVE
     # 3. resistors
@@ -276,18 +355,22 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
         other = b.other(el.name).element
         if b.name not in a.setter:
             first, second = (own, other) if el.preferred_causality == RESISTANCE else (other, own)
-            conflicts.extend(_choose(a, el, first, second))
+            conflicts.extend(a.accept(_choose(a, el, first, second)))
         if b.name in a.setter:
             resist[el.name] = RESISTANCE if a.setter[b.name] == own else CONDUCTANCE
-    # 4. open internal bonds
-    arbitrary: list[str] = []
-    for b in graph.bonds:
-        if b.name in a.setter:
-            continue
-        arbitrary.append(b.name)
-        conflicts.extend(_choose_bond(a, b))
+    # 4. open internal bonds: zero-order loops, closed by a small backtracking search
+    open_bonds = [b for b in graph.bonds if b.name not in a.setter]
+    arbitrary = [b.name for b in open_bonds]
+    loops_failed = False
+    if open_bonds and not conflicts:
+        found = _close_loops(a, open_bonds)
+        loops_failed = bool(found)
+        conflicts.extend(found)
     if conflicts:
-        raise CausalityError(list(dict.fromkeys(conflicts)), graph.name)
+        error = CausalityError(list(dict.fromkeys(conflicts)), graph.name)
+        if loops_failed:  # a repair may exist: let the caller move storage to derivative causality
+            error.integral_states = [n for n in _storage_order(graph) if storage.get(n) == INTEGRAL]
+        raise error
     ordered_storage = {n: storage[n] for n in (e.name for e in graph.of_kind(I, C))}
     ordered_states = [n for n in _storage_order(graph) if ordered_storage[n] == INTEGRAL]
     return CausalGraph(
@@ -300,11 +383,40 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
     )
 
 
-def _choose_bond(a: _Assigner, b: Bond) -> list[str]:
-    mark = len(a.trail)
-    found = a.try_assign(b, b.tail.element, b.name)
-    if not found:
+_SEARCH_LIMIT = 20_000
+
+
+def _close_loops(a: _Assigner, open_bonds: list[Bond]) -> list[str]:
+    """Orient the bonds left open, backtracking over choices that end in a conflict.
+
+    Greedy orientation can fail on consistent zero-order loops (two planetary meshes
+    coupling the same two members, closed by locked clutches) although a consistent
+    assignment exists; the depth-first search finds one, or proves there is none.
+    """
+    budget = [_SEARCH_LIMIT]
+    first_conflicts: list[str] = []
+
+    def search() -> bool:
+        pending = [b for b in open_bonds if b.name not in a.setter]
+        if not pending:
+            return True
+        b = pending[0]
+        for setter in (b.tail.element, b.head.element):
+            budget[0] -= 1
+            if budget[0] < 0:
+                return False
+            mark = len(a.trail)
+            found = a.try_assign(b, setter, b.name)
+            if not found and search():
+                return True
+            if found and not first_conflicts:
+                first_conflicts.extend(found)
+            a.rollback(mark)
+        return False
+
+    if search():
         return []
-    a.rollback(mark)
-    found = a.try_assign(b, b.head.element, b.name)
-    return found
+    if budget[0] < 0:
+        return [f"causality search gave up after {_SEARCH_LIMIT} choices on the loops through "
+                f"{[b.name for b in open_bonds]}"]
+    return first_conflicts or [f"no consistent causality for the bonds {[b.name for b in open_bonds]}"]

@@ -231,43 +231,61 @@ class _Evaluator:
 
     # --- algebraic loops ---------------------------------------------------------------
     def _solve_loop(self, comp: set) -> None:
-        if any(n[0] == "d" for n in comp):
-            raise AlgebraicLoopError(
-                "an algebraic loop passes through storage in derivative causality: "
-                + ", ".join(sorted(f"{n[1][0]}[{n[1][1]}]" for n in comp))
-            )
+        """Solve a strongly connected set of local equations (a zero-order causal loop).
+
+        Loops through the junction structure (e.g. two planetary meshes that share two
+        members) are linear: ``v = C v + r`` with ``r`` affine in the unknowns, solved as
+        ``v = (1 - C)^-1 r``; the time derivatives of the same variables form the same
+        linear system.  Nonlinear loops are reported.
+        """
         eqs = self.local.equations
-        vars_ = [n[1] for n in comp]
-        unknown = {v: placeholder(v) for v in vars_}
+        root = self.local.root
+        kinds = {n[0] for n in comp}
+        vars_ = sorted(n[1] for n in comp)
         elements = sorted({eqs[v].element for v in vars_})
-        system = []
-        for v in vars_:
-            eq = eqs[v]
-            if eq.nonlinear is not None:
-                subs = {placeholder(d): (unknown[self.local.root(d)] if self.local.root(d) in unknown
-                                         else self._val(d).expr()) for d in eq.deps}
-                rhs = eq.nonlinear.xreplace(subs)
-            else:
-                rhs = eq.const + sp.Add(*(c * (unknown[self.local.root(d)] if self.local.root(d) in unknown
-                                               else self._val(d).expr()) for c, d in eq.terms))
-            system.append(unknown[v] - rhs)
-        syms = [unknown[v] for v in vars_]
-        try:
-            A, b = sp.linear_eq_to_matrix(system, syms)
-        except (sp.PolynomialError, ValueError, NotImplementedError):
+        if kinds == {"v", "d"} or any(eqs[v].derivative_of is not None for v in vars_):
             raise AlgebraicLoopError(
-                f"nonlinear algebraic loop through {elements}; give one of the R elements a law in the other "
-                "causality, or add a storage element to break the loop"
-            ) from None
-        if A.det() == 0:
-            raise AlgebraicLoopError(f"singular algebraic loop through {elements}: the loop has no unique solution")
-        sol = A.LUsolve(b)
-        ds = set(self.unknowns.index)
-        for v, expr in zip(vars_, sol, strict=True):
-            expr = sp.together(expr)
-            lin = {d: sp.diff(expr, d) for d in expr.free_symbols & ds}
-            const = expr.xreplace(dict.fromkeys(lin, 0))
-            self.value[v] = Affine(sp.simplify(const), {k: sp.simplify(c) for k, c in lin.items() if c != 0})
+                f"a causal loop through {elements} contains the derivative of its own variables "
+                "(a higher-index loop); add compliance (C) to break it"
+            )
+        nonlinear = [eqs[v].element for v in vars_ if eqs[v].nonlinear is not None]
+        if nonlinear:
+            raise AlgebraicLoopError(
+                f"nonlinear algebraic loop through {elements} (nonlinear laws of {sorted(set(nonlinear))}); "
+                "give one of the R elements a law in the other causality, or add a storage element to break it"
+            )
+        index = {v: i for i, v in enumerate(vars_)}
+        n = len(vars_)
+        coupling = sp.zeros(n, n)
+        rhs: list[Affine] = []
+        differentiate = kinds == {"d"}
+        for i, v in enumerate(vars_):
+            eq = eqs[v]
+            outside = []
+            for c, dep in eq.terms:
+                r = root(dep)
+                if r in index:
+                    coupling[i, index[r]] += c
+                else:
+                    outside.append((c, self.ddt[r] if differentiate else self.value[r]))
+                if differentiate and self._depends(c):
+                    outside.append((self._ddt_expr(c).const, self.value[r]))
+            const = self._ddt_expr(eq.const) if differentiate else Affine(eq.const)
+            rhs.append(self.unknowns.combine([*outside, (sp.S.One, const)]))
+        system = sp.eye(n) - coupling
+        if system.det() == 0:
+            raise AlgebraicLoopError(
+                f"singular algebraic loop through {elements}: the junction structure does not determine "
+                f"{[f'{k}[{b}]' for k, b in vars_]} (check the ratios and the power directions)"
+            )
+        inverse = _exact_inverse(system)
+        for i, v in enumerate(vars_):
+            terms = [(inverse[i, j], rhs[j]) for j in range(n) if inverse[i, j] != 0]
+            result = self.unknowns.combine(terms)
+            if differentiate:
+                self.ddt[v] = self._register(v, result)
+            else:
+                self.value[v] = result
 
     def _output_expression(self, key: Var) -> sp.Expr:
         form = self.unknowns.eliminate_all(self._val(key))
@@ -287,9 +305,15 @@ class _Evaluator:
             for k, c in form.lin.items():
                 mass[i, col[k]] -= c
             forcing[i] = form.const
-        tidy = _tidy if simplify else (lambda e: e)
-        mass = sp.ImmutableMatrix(mass.applyfunc(tidy))
-        forcing = sp.ImmutableMatrix(forcing.applyfunc(tidy))
+        storage_params = [el.parameter for el in self.cg.graph.elements.values() if hasattr(el, "parameter")
+                          and el.kind in ("I", "C") and isinstance(el.parameter, sp.Symbol)]
+        signals = [*(s.state for s in slots), *self.local.signals, *self.input_derivatives.values()]
+        if simplify:
+            mass = sp.ImmutableMatrix(mass.applyfunc(lambda e: _tidy(e, storage_params)))
+            forcing = sp.ImmutableMatrix(forcing.applyfunc(lambda e: _tidy(e, signals)))
+        else:
+            mass, forcing = sp.ImmutableMatrix(mass), sp.ImmutableMatrix(forcing)
+        tidy = (lambda e: _tidy(e, signals)) if simplify else (lambda e: e)
         keys = [(kind, b.name) for b in self.cg.graph.bonds for kind in ("e", "f")]
         outputs = LazyOutputs(keys, self._output_expression, tidy)
         inputs = tuple(self.local.signals) + tuple(self.input_derivatives.values())
@@ -338,14 +362,34 @@ class LazyOutputs(Mapping):
         return len(self._keys)
 
 
-def _tidy(expr: sp.Expr) -> sp.Expr:
-    """Readable form of one entry: expanded, collected over its symbols, or simplified if shorter."""
+def _tidy(expr: sp.Expr, over: list[sp.Symbol]) -> sp.Expr:
+    """Readable form of one entry: collected over ``over``, each coefficient factored.
+
+    Mass-matrix entries are collected over the storage parameters (the thesis' form
+    ``I_C2 + I_S2 (h2 + 1)^2 + ...``), forcing terms over states and inputs.  Parts that
+    are nonlinear in ``over`` are left as they are, cancelled.
+    """
     if expr == 0 or expr.is_Atom:
         return expr
-    candidates = [sp.expand(expr)]
+    expanded = sp.expand(expr)
     try:
-        candidates.append(sp.simplify(expr))
-    except Exception:  # pragma: no cover - simplify is a heuristic
-        pass
-    return min(candidates, key=sp.count_ops)
+        parts = sp.collect(expanded, over, evaluate=False) if over else {sp.S.One: expanded}
+    except Exception:  # pragma: no cover - collect is heuristic on exotic input
+        return expr
+    out = []
+    for monomial, coeff in parts.items():
+        if coeff.free_symbols & set(over) or sp.count_ops(coeff) > 400:
+            out.append(monomial * sp.cancel(coeff))
+        else:
+            out.append(monomial * sp.factor(coeff))
+    return sp.Add(*out)
 
+
+def _exact_inverse(m: sp.Matrix) -> sp.Matrix:
+    """Inverse with entries as cancelled rational functions (polynomial-domain arithmetic)."""
+    from sympy.polys.matrices import DomainMatrix
+
+    try:
+        return DomainMatrix.from_Matrix(m).to_field().inv().to_Matrix()
+    except Exception:  # non-rational entries (e.g. modulated ratios with functions): plain inverse
+        return m.inv()

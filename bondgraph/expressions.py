@@ -1,16 +1,24 @@
 """A restricted expression parser: text -> sympy, with nothing evaluated as code.
 
 Expressions in files and in element declarations are parsed with Python's :mod:`ast` and
-rebuilt node by node from a whitelist: numbers, symbols, ``+ - * / **``, unary minus,
-comparisons inside ``Piecewise``, and the functions in :data:`ALLOWED_FUNCTIONS`.
-Attribute access, subscripts, lambdas, comprehensions, keyword arguments and every other
-construct are rejected with :class:`~bondgraph.errors.ExpressionError`.  ``sympify`` is
-never called on text (it uses ``eval``).
+rebuilt node by node from a whitelist: numbers, symbols, ``+ - * / **``, unary minus, the
+constants ``pi`` and ``E``, the functions in :data:`ALLOWED_FUNCTIONS` and, inside the
+conditions of ``Piecewise`` only, comparisons, ``True``/``False`` and the logical
+connectives in :data:`CONDITION_FUNCTIONS` (also written ``and``/``or``/``not`` or
+``&``/``|``/``~``).  Attribute access, subscripts, lambdas, comprehensions, keyword
+arguments and every other construct are rejected with
+:class:`~bondgraph.errors.ExpressionError`.  ``sympify`` is never called on text (it uses
+``eval``).
+
+:func:`expression_to_text` prints an expression in the form :func:`parse_expression`
+reads back to an equal expression (double-precision floats are printed with all their
+digits, ``Piecewise`` conditions with ``And``/``Or``/``Not`` calls).
 """
 
 from __future__ import annotations
 
 import ast
+import math
 import numbers
 from collections.abc import Callable
 
@@ -18,7 +26,13 @@ import sympy as sp
 
 from .errors import ExpressionError
 
-__all__ = ["ALLOWED_FUNCTIONS", "as_expression", "expression_to_text", "parse_expression"]
+__all__ = [
+    "ALLOWED_FUNCTIONS",
+    "CONDITION_FUNCTIONS",
+    "as_expression",
+    "expression_to_text",
+    "parse_expression",
+]
 
 ALLOWED_FUNCTIONS: dict[str, Callable[..., sp.Expr]] = {
     "sin": sp.sin,
@@ -42,6 +56,15 @@ ALLOWED_FUNCTIONS: dict[str, Callable[..., sp.Expr]] = {
 }
 """Function names admitted by :func:`parse_expression`, mapped to their sympy functions."""
 
+CONDITION_FUNCTIONS: dict[str, Callable[..., sp.Basic]] = {
+    "And": sp.And,
+    "Or": sp.Or,
+    "Not": sp.Not,
+    "Eq": sp.Eq,
+    "Ne": sp.Ne,
+}
+"""Functions admitted only inside the conditions of ``Piecewise``."""
+
 _CONSTANTS = {"pi": sp.pi, "E": sp.E}
 
 _BINOPS = {
@@ -57,9 +80,21 @@ _COMPARE = {
     ast.LtE: sp.Le,
     ast.Gt: sp.Gt,
     ast.GtE: sp.Ge,
+    ast.Eq: sp.Eq,
+    ast.NotEq: sp.Ne,
 }
 
 _MAX_LENGTH = 10_000
+_MAX_DEPTH = 100
+"""Deepest nesting of operations accepted (deeper input is rejected, not a RecursionError)."""
+_MAX_DIGITS = 10_000
+"""Largest number of digits an exact numeric power may produce (``9**9**9`` is rejected)."""
+
+_NON_FINITE = (sp.zoo, sp.oo, -sp.oo, sp.nan)
+
+
+def _shorten(text: str, limit: int = 80) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def parse_expression(text: str, *, context: str = "expression") -> sp.Expr:
@@ -68,25 +103,48 @@ def parse_expression(text: str, *, context: str = "expression") -> sp.Expr:
     Parameters
     ----------
     text
-        The expression, e.g. ``"h3/(1 + h3)"`` or ``"F0*tanh(f/v0)"``.
+        The expression, e.g. ``"h3/(1 + h3)"``, ``"F0*tanh(f/v0)"`` or
+        ``"Piecewise((-F, f < 0), (F, True))"``.
     context
         What the expression is for; it appears in error messages
         (e.g. ``"ratio of TF 'T1'"``).
 
+    Returns
+    -------
+    sympy.Expr
+        A finite, real scalar expression (comparisons and logic appear only inside
+        ``Piecewise``).
+
     Raises
     ------
     ExpressionError
-        On syntax errors and on any construct outside the whitelist.
+        On syntax errors, on any construct outside the whitelist, on wrong arguments to an
+        admitted function, on infinite or undefined results (``1/0``, ``log(0)``) and on
+        complex ones (``sqrt(-1)``).
     """
     if not isinstance(text, str):
         raise ExpressionError(f"{context}: expected a string, found {type(text).__name__}")
     if len(text) > _MAX_LENGTH:
         raise ExpressionError(f"{context}: expression longer than {_MAX_LENGTH} characters")
+    source = text.strip()
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"{context}: cannot parse {text!r}: {exc.msg}") from None
-    return _Builder(text, context).visit(tree.body)
+        raise ExpressionError(f"{context}: cannot parse {_shorten(text)!r}: {exc.msg}") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"{context}: {_shorten(text)!r} is nested too deeply") from None
+    builder = _Builder(source, context)
+    expr = builder.visit(tree.body, 0)
+    if expr.has(sp.I):
+        raise ExpressionError(
+            f"{context}: {_shorten(text)!r} evaluates to a complex value ({expr}); expressions must be real"
+        )
+    if expr.has(*_NON_FINITE):
+        raise ExpressionError(
+            f"{context}: {_shorten(text)!r} evaluates to an infinite or undefined value ({expr}); "
+            "check for a division by zero or the logarithm of zero"
+        )
+    return expr
 
 
 class _Builder:
@@ -94,61 +152,151 @@ class _Builder:
         self.text = text
         self.context = context
 
-    def fail(self, what: str) -> ExpressionError:
+    def fail(self, what: str, *, condition: bool = False) -> ExpressionError:
         allowed = ", ".join(sorted(ALLOWED_FUNCTIONS))
-        return ExpressionError(
-            f"{self.context}: {what} is not allowed in {self.text!r}; "
-            f"use numbers, symbols, + - * / ** and the functions {allowed}"
-        )
+        hint = f"use numbers, symbols, + - * / ** and the functions {allowed}"
+        if condition:
+            hint = (
+                "a Piecewise condition is a comparison (< <= > >= == !=), True/False, or "
+                f"{', '.join(CONDITION_FUNCTIONS)} of conditions"
+            )
+        return ExpressionError(f"{self.context}: {what} is not allowed in {_shorten(self.text)!r}; {hint}")
 
-    def visit(self, node: ast.AST) -> sp.Expr:
+    def apply(self, name: str, func: Callable[..., sp.Basic], args: list) -> sp.Basic:
+        try:
+            return func(*args)
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ExpressionError(
+                f"{self.context}: wrong arguments to {name}() in {_shorten(self.text)!r}: {exc}"
+            ) from None
+
+    # --- numeric context -----------------------------------------------------------------
+    def visit(self, node: ast.AST, depth: int) -> sp.Expr:
+        if depth > _MAX_DEPTH:
+            raise ExpressionError(
+                f"{self.context}: {_shorten(self.text)!r} is nested more than {_MAX_DEPTH} levels deep"
+            )
+        depth += 1
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, bool):
-                return sp.true if node.value else sp.false
-            if not isinstance(node.value, numbers.Number):
-                raise self.fail(f"the constant {node.value!r}")
-            if isinstance(node.value, complex):
-                raise self.fail("a complex number")
-            return sp.nsimplify(node.value) if isinstance(node.value, int) else sp.Float(node.value)
+            return self.constant(node)
         if isinstance(node, ast.Name):
             if node.id in _CONSTANTS:
                 return _CONSTANTS[node.id]
+            if node.id in ("True", "False"):  # pragma: no cover - Constant since Python 3.8
+                raise self.fail(f"the boolean {node.id}")
             if node.id.startswith("_"):
                 raise self.fail(f"the name {node.id!r} (names may not start with '_')")
             return sp.Symbol(node.id)
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            return _BINOPS[type(node.op)](self.visit(node.left), self.visit(node.right))
+            left, right = self.visit(node.left, depth), self.visit(node.right, depth)
+            if isinstance(node.op, ast.Pow):
+                self.check_power(left, right)
+            return _BINOPS[type(node.op)](left, right)
+        if isinstance(node, ast.BinOp):
+            raise self.fail(f"the operator {type(node.op).__name__}")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            operand = self.visit(node.operand)
+            operand = self.visit(node.operand, depth)
             return -operand if isinstance(node.op, ast.USub) else operand
         if isinstance(node, ast.Call):
-            return self.call(node)
+            return self.call(node, depth)
+        if isinstance(node, (ast.Compare, ast.BoolOp)) or (
+            isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not)
+        ):
+            raise self.fail("a comparison or logical expression outside the condition of a Piecewise")
         if isinstance(node, ast.Tuple):
-            return sp.Tuple(*(self.visit(e) for e in node.elts))
-        if isinstance(node, ast.Compare):
-            return self.compare(node)
+            raise self.fail("a tuple outside the (expression, condition) pairs of a Piecewise")
         raise self.fail(f"the construct {type(node).__name__}")
 
-    def call(self, node: ast.Call) -> sp.Expr:
-        if not isinstance(node.func, ast.Name) or node.func.id not in ALLOWED_FUNCTIONS:
-            name = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
+    def constant(self, node: ast.Constant) -> sp.Expr:
+        value = node.value
+        if isinstance(value, bool):
+            raise self.fail(f"the boolean {value} outside the condition of a Piecewise")
+        if not isinstance(value, numbers.Number):
+            raise self.fail(f"the constant {value!r}")
+        if isinstance(value, complex):
+            raise self.fail("a complex number")
+        if isinstance(value, int):
+            return sp.Integer(value)
+        if not math.isfinite(value):
+            raise self.fail(f"the number {value!r} (too large for a double)")
+        return sp.Float(value)
+
+    def check_power(self, base: sp.Expr, exponent: sp.Expr) -> None:
+        if not (base.is_Rational and exponent.is_Rational):
+            return
+        if base in (0, 1, -1):
+            return
+        size = max(abs(base.p), abs(base.q))
+        if abs(exponent) * math.log10(size) > _MAX_DIGITS:
+            raise self.fail(f"the power {base}**{exponent} (more than {_MAX_DIGITS} digits)")
+
+    def call(self, node: ast.Call, depth: int) -> sp.Expr:
+        if not isinstance(node.func, ast.Name):
+            raise self.fail(f"calling the result of a {type(node.func).__name__} (only named functions may be called)")
+        name = node.func.id
+        if name in CONDITION_FUNCTIONS:
+            raise self.fail(f"the function {name!r} outside the condition of a Piecewise")
+        if name not in ALLOWED_FUNCTIONS:
             raise self.fail(f"the function {name!r}")
         if node.keywords:
-            raise self.fail("a keyword argument")
-        args = [self.visit(a) for a in node.args]
-        if node.func.id == "Piecewise":
-            pieces = []
-            for a in args:
-                if not isinstance(a, sp.Tuple) or len(a) != 2:
-                    raise self.fail("a Piecewise argument that is not an (expression, condition) pair")
-                pieces.append((a[0], a[1]))
-            return sp.Piecewise(*pieces)
-        return ALLOWED_FUNCTIONS[node.func.id](*args)
+            raise self.fail(f"a keyword argument to {name}()")
+        if any(isinstance(a, ast.Starred) for a in node.args):
+            raise self.fail(f"a starred argument to {name}()")
+        if name == "Piecewise":
+            return self.piecewise(node, depth)
+        args = [self.visit(a, depth) for a in node.args]
+        return self.apply(name, ALLOWED_FUNCTIONS[name], args)
 
-    def compare(self, node: ast.Compare) -> sp.Basic:
-        if len(node.ops) != 1 or type(node.ops[0]) not in _COMPARE:
-            raise self.fail("a chained or equality comparison")
-        return _COMPARE[type(node.ops[0])](self.visit(node.left), self.visit(node.comparators[0]))
+    def piecewise(self, node: ast.Call, depth: int) -> sp.Expr:
+        if not node.args:
+            raise self.fail("a Piecewise without (expression, condition) pairs")
+        pieces = []
+        for a in node.args:
+            if not isinstance(a, ast.Tuple) or len(a.elts) != 2:
+                raise self.fail("a Piecewise argument that is not an (expression, condition) pair")
+            pieces.append((self.visit(a.elts[0], depth + 1), self.condition(a.elts[1], depth + 1)))
+        return self.apply("Piecewise", sp.Piecewise, pieces)
+
+    # --- condition context ---------------------------------------------------------------
+    def condition(self, node: ast.AST, depth: int) -> sp.Basic:
+        if depth > _MAX_DEPTH:
+            raise ExpressionError(
+                f"{self.context}: {_shorten(self.text)!r} is nested more than {_MAX_DEPTH} levels deep"
+            )
+        depth += 1
+        if isinstance(node, ast.Constant) and isinstance(node.value, bool):
+            return sp.true if node.value else sp.false
+        if isinstance(node, ast.Compare):
+            return self.compare(node, depth)
+        if isinstance(node, ast.BoolOp):
+            parts = [self.condition(v, depth) for v in node.values]
+            return sp.And(*parts) if isinstance(node.op, ast.And) else sp.Or(*parts)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.Not, ast.Invert)):
+            return sp.Not(self.condition(node.operand, depth))
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.BitAnd, ast.BitOr)):
+            parts = [self.condition(node.left, depth), self.condition(node.right, depth)]
+            return sp.And(*parts) if isinstance(node.op, ast.BitAnd) else sp.Or(*parts)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in CONDITION_FUNCTIONS:
+            name = node.func.id
+            if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
+                raise self.fail(f"a keyword or starred argument to {name}()", condition=True)
+            if name in ("Eq", "Ne"):
+                args = [self.visit(a, depth) for a in node.args]
+            else:
+                args = [self.condition(a, depth) for a in node.args]
+            return self.apply(name, CONDITION_FUNCTIONS[name], args)
+        raise self.fail(f"{_shorten(ast.unparse(node), 40)!r} as a Piecewise condition", condition=True)
+
+    def compare(self, node: ast.Compare, depth: int) -> sp.Basic:
+        for op in node.ops:
+            if type(op) not in _COMPARE:
+                raise self.fail(f"the comparison {type(op).__name__}", condition=True)
+        terms = [self.visit(node.left, depth), *(self.visit(c, depth) for c in node.comparators)]
+        parts = [
+            self.apply(type(op).__name__, _COMPARE[type(op)], [a, b])
+            for op, a, b in zip(node.ops, terms, terms[1:], strict=False)
+        ]
+        return parts[0] if len(parts) == 1 else sp.And(*parts)
 
 
 def as_expression(value: object, *, context: str = "value") -> sp.Expr:
@@ -173,16 +321,37 @@ def as_expression(value: object, *, context: str = "value") -> sp.Expr:
 
 
 def expression_to_text(expr: sp.Basic) -> str:
-    """Text form of ``expr`` that :func:`parse_expression` reads back to an equal expression."""
+    """Text form of ``expr`` that :func:`parse_expression` reads back to an equal expression.
+
+    Double-precision floats are printed with the shortest text that reads back to the same
+    double (``0.1``, ``0.30000000000000004``); floats of another precision are printed
+    with all their digits but read back as doubles.  Symbols whose names are not Python
+    identifiers (or are ``pi``/``E``) and undefined functions have no text form that reads
+    back; :func:`bondgraph.io.to_dict` checks this and reports them.
+    """
     return _str_printer.doprint(expr)
 
 
 class _Printer(sp.printing.str.StrPrinter):
-    """``str`` printing with ``Piecewise`` written as calls the parser accepts."""
+    """``str`` printing in the syntax :func:`parse_expression` accepts."""
+
+    def _print_Float(self, expr):
+        if expr._prec == 53:
+            return repr(float(expr))
+        return super()._print_Float(expr)
 
     def _print_Piecewise(self, expr):
         pieces = ", ".join(f"({self._print(e)}, {self._print(c)})" for e, c in expr.args)
         return f"Piecewise({pieces})"
+
+    def _print_And(self, expr):
+        return "And(" + ", ".join(self._print(a) for a in expr.args) + ")"
+
+    def _print_Or(self, expr):
+        return "Or(" + ", ".join(self._print(a) for a in expr.args) + ")"
+
+    def _print_Not(self, expr):
+        return f"Not({self._print(expr.args[0])})"
 
 
 _str_printer = _Printer({"full_prec": True})

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING
 
-from .elements import GY, TF, Element, Junction, OnePort, Switched, _check_name
+from .elements import GY, TF, C, Element, I, Junction, OnePort, Switched, _check_name
 from .errors import GraphValidationError, ModeError
 
 if TYPE_CHECKING:
@@ -233,6 +233,13 @@ def validate_structure(graph: BondGraph) -> list[str]:
     for name, el in names.items():
         bonds = graph._incidence[name]
         if isinstance(el, Junction):
+            for b in bonds:
+                port = b.ref(name).port
+                if port is not None and b.tail.element != b.head.element:
+                    problems.append(
+                        f"bond {b.name!r} attaches to port {port!r} of {el.kind}-junction {name!r}; a junction has "
+                        f"no named ports, bond to {name!r} itself"
+                    )
             if len(bonds) < 2 and name not in exposed:
                 problems.append(
                     f"{el.kind}-junction {name!r} has {len(bonds)} bond(s); a junction needs at least 2 "
@@ -252,9 +259,16 @@ def _port_problems(graph: BondGraph, el: Element, bonds: tuple[Bond, ...], expos
     for b in bonds:
         port = b.ref(el.name).port
         if port not in el.ports:
-            problems.append(
-                f"bond {b.name!r} attaches to port {port!r} of {el.kind} {el.name!r}, which has ports {list(el.ports)}"
-            )
+            if port is None:
+                problems.append(
+                    f"bond {b.name!r} attaches to {el.kind} {el.name!r} without naming a port; "
+                    f"use one of {[f'{el.name}.{q}' for q in el.ports]}"
+                )
+            else:
+                problems.append(
+                    f"bond {b.name!r} attaches to port {port!r} of {el.kind} {el.name!r}, which has ports "
+                    f"{list(el.ports)}"
+                )
             continue
         used[port] = used.get(port, 0) + 1
         if isinstance(el, (TF, GY)):
@@ -269,9 +283,9 @@ def _port_problems(graph: BondGraph, el: Element, bonds: tuple[Bond, ...], expos
     for port in el.ports:
         n = used.get(port, 0)
         if n == 0 and port not in exposed_ports:
-            what = "one-port" if isinstance(el, OnePort) else el.kind
+            what = "one-port " if isinstance(el, OnePort) else ""
             problems.append(
-                f"{what} {el.kind} {el.name!r}: port {port!r} is dangling (no bond); connect it or remove the element"
+                f"{what}{el.kind} {el.name!r}: port {port!r} is dangling (no bond); connect it or remove the element"
             )
         elif n > 1:
             problems.append(
@@ -398,14 +412,18 @@ class Builder:
             Listing every problem found.
         """
         problems = list(self._problems)
+        for n in self._preferred:
+            if n not in self._elements:
+                problems.append(f"preferred state {n!r} is not an element of the graph")
+            elif not isinstance(self._elements[n], (I, C)):
+                problems.append(
+                    f"preferred state {n!r} is a {self._elements[n].kind}, not a storage element (I or C)"
+                )
         try:
             graph = BondGraph(self.name, self._elements, tuple(self._bonds), self._ports, tuple(self._preferred))
         except GraphValidationError as exc:
             problems.extend(exc.problems)
             raise GraphValidationError(problems, self.name) from None
-        for n in self._preferred:
-            if n not in self._elements:
-                problems.append(f"preferred state {n!r} is not an element of the graph")
         if problems:
             raise GraphValidationError(problems, self.name)
         return graph

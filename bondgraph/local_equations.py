@@ -19,6 +19,7 @@ import sympy as sp
 
 from .causality import DERIVATIVE, RESISTANCE, CausalGraph
 from .elements import EFFORT, FLOW, GY, TF, C, I, OneJunction, R, Se, Sf, ZeroJunction
+from .errors import DerivationError
 from .graph import Bond
 
 __all__ = ["LocalEquation", "LocalSystem", "Var", "local_equations"]
@@ -138,9 +139,13 @@ def local_equations(cg: CausalGraph, states: str) -> LocalSystem:
             else:  # R
                 if cg.resistor_causality[name] == RESISTANCE:
                     law = el.effort_law()
+                    if law is None:
+                        raise _missing_law(el, cg.resistor_causality[name])
                     put(_nonlinear_or_linear(e, law, FLOW, s * placeholder(f), f, 1, name))
                 else:
                     law = el.flow_law()
+                    if law is None:
+                        raise _missing_law(el, cg.resistor_causality[name])
                     put(_nonlinear_or_linear(f, law, EFFORT, placeholder(e), e, s, name))
         elif isinstance(el, TF):
             _two_port(cg, el, bonds, put, gyrator=False)
@@ -150,6 +155,19 @@ def local_equations(cg: CausalGraph, states: str) -> LocalSystem:
             _junction(cg, el, bonds, put, sysm.alias)
     sysm.signals = list(seen_signals)
     return sysm
+
+
+def _missing_law(el: R, causality: str) -> DerivationError:
+    if causality == RESISTANCE:
+        needed, given = "law e = phi(f) (law=...)", "inverse law f = phi(e)"
+        role = "it receives the flow and must give the effort"
+    else:
+        needed, given = "inverse law f = phi(e) (inverse_law=...)", "law e = phi(f)"
+        role = "it receives the effort and must give the flow"
+    return DerivationError(
+        f"R {el.name!r} is in {causality} causality ({role}), but only its {given} is given; "
+        f"give its {needed} as well"
+    )
 
 
 def _nonlinear_or_linear(var, law, placeholder_sym, argument, dep, outer_sign, element) -> LocalEquation:

@@ -178,8 +178,21 @@ class Model:
         return sp.Add(*(-self.power(el.name) for el in self.graph.of_kind(Se, Sf)))
 
     def time_derivative(self, expr: sp.Expr) -> sp.Expr:
-        """:math:`d/dt` of ``expr(x, u)`` along the model (inputs held constant)."""
-        return sp.Add(*(sp.diff(expr, x) * r for x, r in zip(self.states, self.rhs, strict=True)))
+        """:math:`d/dt` of ``expr(x, u)`` along the model.
+
+        An input whose derivative is itself an input of the model (one of
+        :attr:`input_derivatives`, e.g. a flow source driving storage in derivative
+        causality, or a modulated ratio) contributes ``d(expr)/du * u_dot``, so that the
+        result is consistent with the equations, which contain ``u_dot``; every other input
+        is held constant.
+        """
+        terms = [sp.diff(expr, x) * r for x, r in zip(self.states, self.rhs, strict=True)]
+        by_name = {u.name: u for u in self.inputs}
+        for du in self.input_derivatives:
+            u = by_name.get(du.name.removesuffix("_dot"))
+            if u is not None and u != du:
+                terms.append(sp.diff(expr, u) * du)
+        return sp.Add(*terms)
 
     # --- linear forms ---------------------------------------------------------------------------
     def _require_linear(self, what: str) -> None:
@@ -193,13 +206,15 @@ class Model:
     def forcing_state_matrix(self) -> sp.ImmutableMatrix:
         """:math:`K = \\partial f/\\partial x` of the implicit form (linear models)."""
         self._require_linear("forcing_state_matrix")
-        return sp.ImmutableMatrix(self.forcing.jacobian(self.states)) if self.states else sp.ImmutableMatrix(0, 0, [])
+        if not self.states:
+            return sp.ImmutableMatrix(0, 0, [])
+        return _tidy_matrix(self.forcing.jacobian(self.states))
 
     @cached_property
     def input_matrix(self) -> sp.ImmutableMatrix:
         """:math:`B = \\partial f/\\partial u` of the implicit form ``M dx/dt = K x + B u``."""
         self._require_linear("input_matrix")
-        return sp.ImmutableMatrix(self.forcing.jacobian(self.inputs))
+        return _tidy_matrix(self.forcing.jacobian(self.inputs))
 
     def output_matrix(self, outputs: Sequence[sp.Expr]) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]:
         """``(C, D)`` such that ``outputs = C x + D u`` (outputs linear in ``x, u``)."""
@@ -272,3 +287,10 @@ class Model:
         """LaTeX of ``M \\dot x = f``."""
         xd = sp.Matrix(self.state_derivatives)
         return f"{sp.latex(self.mass_matrix)} {sp.latex(xd)} = {sp.latex(self.forcing)}"
+
+
+def _tidy_matrix(m: sp.Matrix) -> sp.ImmutableMatrix:
+    """Simplify entry by entry for small matrices (readability); leave large ones as they are."""
+    if len(m) <= 400:
+        m = m.applyfunc(sp.simplify)
+    return sp.ImmutableMatrix(m)

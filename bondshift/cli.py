@@ -60,11 +60,17 @@ def derive(
 ) -> None:
     """Assign causality and derive the state equations of a model.
 
-    Examples: ``bondshift derive dc-motor-gear``, ``bondshift derive mass-spring-damper --json``
+    Examples: ``bondshift derive seven-speed``, ``bondshift derive seven-speed --latex``,
+    ``bondshift derive dc-motor-gear --json``
     """
+    from .models import custom_report
     from .report import model_report
 
-    typer.echo(model_report(load_model(model), latex=latex, as_json=as_json))
+    report = custom_report(model)
+    if report is not None:
+        typer.echo(report(latex=latex, as_json=as_json))
+    else:
+        typer.echo(model_report(load_model(model), latex=latex, as_json=as_json))
 
 
 @app.command("models")

@@ -22,13 +22,16 @@ def available_models() -> dict[str, str]:
 
 
 def _registry():
-    reg = dict(EXAMPLES)
-    try:  # the gearbox layer registers its models when present
-        from gearbox_models.registry import MODELS
-    except ImportError:
-        MODELS = {}
-    reg.update(MODELS)
-    return reg
+    from gearbox_models.registry import MODELS
+
+    return {**EXAMPLES, **MODELS}
+
+
+def custom_report(name: str):
+    """The model's own report function, if it has one (e.g. the 7-speed gearbox)."""
+    from gearbox_models.registry import REPORTS
+
+    return REPORTS.get(name)
 
 
 def load_model(name: str) -> BondGraph:
