@@ -64,7 +64,7 @@ class CausalGraph:
 
     @property
     def states(self) -> tuple[str, ...]:
-        """Storage elements in integral causality: the state variables, in order."""
+        """Storage elements in integral causality, in declaration order (the order of ``Model.states``)."""
         return self._state_order
 
     @property
@@ -372,7 +372,8 @@ def _assign_once(graph: BondGraph, forced_derivative: frozenset[str]) -> CausalG
             error.integral_states = [n for n in _storage_order(graph) if storage.get(n) == INTEGRAL]
         raise error
     ordered_storage = {n: storage[n] for n in (e.name for e in graph.of_kind(I, C))}
-    ordered_states = [n for n in _storage_order(graph) if ordered_storage[n] == INTEGRAL]
+    # the derived model numbers its states in declaration order; report them the same way
+    ordered_states = [n for n in ordered_storage if ordered_storage[n] == INTEGRAL]
     return CausalGraph(
         graph,
         MappingProxyType(dict(a.setter)),

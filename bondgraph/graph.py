@@ -417,7 +417,7 @@ class Builder:
                 problems.append(f"preferred state {n!r} is not an element of the graph")
             elif not isinstance(self._elements[n], (I, C)):
                 problems.append(
-                    f"preferred state {n!r} is a {self._elements[n].kind}, not a storage element (I or C)"
+                    f"preferred state {n!r} is not a storage element (I or C) but {self._elements[n].kind} {n!r}"
                 )
         try:
             graph = BondGraph(self.name, self._elements, tuple(self._bonds), self._ports, tuple(self._preferred))

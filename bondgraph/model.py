@@ -101,23 +101,20 @@ class Model:
     # --- explicit forms -----------------------------------------------------------------------
     @cached_property
     def rhs(self) -> sp.ImmutableMatrix:
-        """``dx/dt = M^-1 f`` (solved structurally for diagonal ``M``)."""
+        """``dx/dt = M^-1 f`` (solved structurally for diagonal ``M``; not simplified: apply
+        ``sympy.simplify`` where a readable form is wanted, it is costly on large models)."""
         M, f = self.mass_matrix, self.forcing
         if self.n_states == 0:
             return sp.ImmutableMatrix(0, 1, [])
         if M.is_diagonal():
             return sp.ImmutableMatrix([f[i] / M[i, i] for i in range(self.n_states)])
-        sol = M.LUsolve(f)
-        if self.n_states <= 6:
-            sol = sol.applyfunc(sp.simplify)
-        return sp.ImmutableMatrix(sol)
+        return sp.ImmutableMatrix(M.LUsolve(f))
 
     def _explicit(self, expr: sp.Expr) -> sp.Expr:
         if not (expr.free_symbols & set(self.state_derivatives)):
             return expr
         sub = dict(zip(self.state_derivatives, self.rhs, strict=True))
-        out = expr.xreplace(sub)
-        return sp.simplify(out) if self.n_states <= 6 else out
+        return expr.xreplace(sub)
 
     def bond_effort(self, bond: str) -> sp.Expr:
         """Effort on ``bond`` as a function of states and inputs."""

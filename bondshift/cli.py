@@ -73,6 +73,34 @@ def derive(
         typer.echo(model_report(load_model(model), latex=latex, as_json=as_json))
 
 
+@app.command()
+def draw(
+    model: Annotated[str, typer.Argument(help="Model name (see `bondshift models`) or a .json/.yaml file.")],
+    output: Annotated[
+        str, typer.Option("-o", "--output", help="Output file: .svg, .png, .pdf or .dot.")
+    ] = "bondgraph.svg",
+    mode: Annotated[
+        list[str] | None, typer.Option("--mode", help="Switched element mode, ELEMENT=MODE (repeatable).")
+    ] = None,
+    plain: Annotated[bool, typer.Option("--no-causality", help="Draw without causal strokes.")] = False,
+) -> None:
+    """Draw a bond graph with its causal strokes (Graphviz).
+
+    Derivative-causality storage is drawn dashed red, states double-bordered blue.
+
+    Examples: ``bondshift draw seven-speed -o gearbox.svg``,
+    ``bondshift draw seven-speed --mode Cl2=locked --mode Cl3=locked -o third.svg``
+    """
+    from bondgraph.drawing import draw as draw_graph
+
+    from .models import parse_mode
+
+    graph = load_model(model)
+    subject = graph if plain else graph.causality(parse_mode(mode))
+    path = draw_graph(subject, output, title=graph.name)
+    typer.echo(f"wrote {path}")
+
+
 @app.command("models")
 def list_models() -> None:
     """List the models that `derive` knows."""

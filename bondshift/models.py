@@ -35,8 +35,27 @@ def custom_report(name: str):
 
 
 def load_model(name: str) -> BondGraph:
-    """Build the bond graph registered as ``name``."""
+    """Build the bond graph registered as ``name``, or load it from a .json/.yaml file."""
+    from pathlib import Path
+
+    if Path(name).suffix.lower() in (".json", ".yaml", ".yml"):
+        from bondgraph.io import load
+
+        return load(name)
     reg = _registry()
     if name not in reg:
-        raise UnknownModelError(f"unknown model {name!r}; choose one of {', '.join(sorted(reg))}")
+        raise UnknownModelError(
+            f"unknown model {name!r}; choose one of {', '.join(sorted(reg))}, or give a .json/.yaml bond-graph file"
+        )
     return reg[name]()
+
+
+def parse_mode(items: list[str] | None) -> dict[str, str]:
+    """``["Cl2=locked", ...]`` -> ``{"Cl2": "locked"}``; a bare name means locked."""
+    out = {}
+    for item in items or []:
+        name, sep, mode = item.partition("=")
+        if not name:
+            raise ValueError(f"--mode {item!r}: expected ELEMENT=MODE, e.g. --mode Cl2=locked")
+        out[name.strip()] = mode.strip() if sep else "locked"
+    return out

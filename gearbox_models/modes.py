@@ -29,17 +29,17 @@ from .seven_speed import SHIFT_ELEMENTS, seven_speed
 from .shift_elements import LOCKED, SLIPPING
 
 __all__ = [
-    "GEAR",
     "FREE",
+    "GEAR",
     "INPUT_LOCKED",
     "OUTPUT_LOCKED",
     "OVER_CONSTRAINED",
     "ModeAnalysis",
-    "mode_for",
     "analyse_mode",
-    "slip_speed_outputs",
-    "slip_speed_names",
     "default_gearbox",
+    "mode_for",
+    "slip_speed_names",
+    "slip_speed_outputs",
 ]
 
 GEAR = "gear"

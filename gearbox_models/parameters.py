@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 
 import sympy as sp
 
-__all__ = ["ClutchPack", "GearboxParameters", "DEFAULT_GEARBOX", "DEFAULT_CLUTCHES", "effective_radius"]
+__all__ = ["DEFAULT_CLUTCHES", "DEFAULT_GEARBOX", "ClutchPack", "GearboxParameters", "effective_radius"]
 
 
 def effective_radius(r_outer: float, r_inner: float) -> float:

@@ -24,7 +24,7 @@ from bondgraph.expressions import as_expression
 
 from .kinematics import add_willis_relation
 
-__all__ = ["simple_planetary", "ravigneaux", "member_inertia", "member_speed"]
+__all__ = ["member_inertia", "member_speed", "ravigneaux", "simple_planetary"]
 
 
 def member_inertia(member: str) -> sp.Symbol:

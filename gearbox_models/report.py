@@ -11,7 +11,7 @@ from .parameters import DEFAULT_GEARBOX, GearboxParameters
 from .quoted import QUOTED_RATIOS
 from .shift_table import GEARS, SHIFT_TABLE, analyse_gear
 
-__all__ = ["seven_speed_summary", "seven_speed_report"]
+__all__ = ["seven_speed_report", "seven_speed_summary"]
 
 
 def seven_speed_summary(params: GearboxParameters = DEFAULT_GEARBOX) -> dict:

@@ -25,14 +25,14 @@ from .planetary import ravigneaux, simple_planetary
 from .shift_elements import add_brake, add_clutch
 
 __all__ = [
-    "SHIFT_ELEMENTS",
-    "CLUTCHES",
     "BRAKES",
+    "CLUTCHES",
     "MEMBERS",
-    "STATE_MEMBERS",
-    "seven_speed_component",
-    "seven_speed",
     "RATIO_SYMBOLS",
+    "SHIFT_ELEMENTS",
+    "STATE_MEMBERS",
+    "seven_speed",
+    "seven_speed_component",
 ]
 
 CLUTCHES = {"Cl1": ("R3", "C2"), "Cl2": ("C3", "S1"), "Cl3": ("C3", "S2"), "Cl4": ("C2", "R2")}

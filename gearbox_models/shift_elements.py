@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from bondgraph import Builder, Se, Sf, Switched, ZeroJunction
 
-__all__ = ["SLIPPING", "LOCKED", "shift_element", "add_clutch", "add_brake"]
+__all__ = ["LOCKED", "SLIPPING", "add_brake", "add_clutch", "shift_element"]
 
 SLIPPING = "slipping"
 LOCKED = "locked"

@@ -16,7 +16,7 @@ from bondgraph import BondGraph
 
 from .modes import GEAR, ModeAnalysis, analyse_mode
 
-__all__ = ["SHIFT_TABLE", "GEARS", "FORWARD_GEARS", "GearAnalysis", "analyse_gear", "shift_elements_of_shift"]
+__all__ = ["FORWARD_GEARS", "GEARS", "SHIFT_TABLE", "GearAnalysis", "analyse_gear", "shift_elements_of_shift"]
 
 SHIFT_TABLE: dict[str, frozenset[str]] = {
     "1": frozenset({"Cl2", "Br2"}),
