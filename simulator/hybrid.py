@@ -1,0 +1,366 @@
+"""Hybrid simulation: a fixed-step controller loop around an event-locating plant integrator.
+
+Each controller sample of length ``dt`` is integrated in the current mode by CVODES (its
+own error control).  At the end of a segment the guards are evaluated; if one has
+crossed, the crossing instant is located by bisection on the integrated trajectory (to
+``event_tolerance`` seconds), the transition is applied there, and the rest of the sample
+is integrated in the new mode:
+
+* a slipping element whose slip reaches zero locks if the reaction torque it would carry
+  in the locked mode is within its static capacity; otherwise its slip reverses;
+* a locked element whose reaction exceeds its static capacity breaks loose, slipping in
+  the direction of that reaction.
+
+States map across a switch through the storage elements: every inertia's speed and every
+compliance's displacement is evaluated in the old mode and the new mode's states are read
+from them.  Switches happen at zero slip (lock-up) or from a locked state (break-loose), so
+the speeds are continuous and generalised momentum is conserved.  Controller outputs are
+held over a sample; actuator capacities are interpolated linearly between sample instants.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .plant import HybridPlant, ModePlant
+
+__all__ = ["Command", "HybridSimulator", "Measurement", "ModeSwitch", "SimulationError", "SimulationOutput"]
+
+
+class SimulationError(ValueError):
+    """A simulation that cannot be set up or run (bad sample time, unknown element, ...)."""
+
+
+@dataclass(frozen=True)
+class ModeSwitch:
+    """One switch of the plant: an element locking or breaking loose."""
+
+    time: float
+    element: str
+    old: str
+    new: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller sees at a sample instant.
+
+    Attributes
+    ----------
+    time
+        [s].
+    signals
+        Element effort/flow outputs by name (``e(Cl1)`` torque [N m], ``f(Cl1)`` slip
+        [rad/s], ...), and the capacities ``cap(<element>)`` [N m].
+    locked
+        The locked elements.
+    """
+
+    time: float
+    signals: Mapping[str, float]
+    locked: frozenset[str]
+
+    def __getitem__(self, name: str) -> float:
+        return self.signals[name]
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a controller sets for one sample.
+
+    Attributes
+    ----------
+    inputs
+        External inputs by name (e.g. ``pedal``, ``tau_int``) — held over the sample.
+    capacity
+        Requested dynamic capacity per element [N m] (to the actuators).
+    """
+
+    inputs: Mapping[str, float] = field(default_factory=dict)
+    capacity: Mapping[str, float] = field(default_factory=dict)
+
+
+class IdealActuator:
+    """Capacity reaches each sample's request at the end of that sample, linearly in between.
+
+    No lag, dead time or fill: for tests and for the thesis' own model.  A requested ramp
+    ``r(t)`` therefore acts as ``r(t - dt)``.
+    """
+
+    def __init__(self, initial: float = 0.0):
+        self.value = initial
+
+    def step(self, request: float, dt: float) -> float:
+        """The capacity at the end of a step of ``dt`` seconds."""
+        self.value = max(0.0, float(request))
+        return self.value
+
+    def reset(self, value: float = 0.0) -> None:
+        """Set the capacity."""
+        self.value = value
+
+
+@dataclass
+class SimulationOutput:
+    """Raw output of :meth:`HybridSimulator.run` (see :mod:`simulator.results` for the tidy form)."""
+
+    time: np.ndarray
+    signals: dict[str, np.ndarray]
+    mode_switches: list[ModeSwitch]
+    energy: dict[str, float]
+    energy_initial_stored: float
+    energy_final_stored: float
+    samples_per_mode: dict[str, int]
+
+
+class HybridSimulator:
+    """Run a :class:`HybridPlant` under a controller.
+
+    Parameters
+    ----------
+    plant
+        The plant.
+    dt
+        Controller sample time [s] (default 10 ms).
+    actuators
+        Element -> an object with ``step(request, dt) -> capacity`` and ``reset(value)``;
+        default :class:`IdealActuator` for each.
+    event_tolerance
+        Accuracy of located switching instants [s].
+    """
+
+    MIN_DT = 1e-4
+
+    def __init__(
+        self,
+        plant: HybridPlant,
+        dt: float = 0.01,
+        actuators: Mapping[str, object] | None = None,
+        event_tolerance: float = 1e-7,
+    ):
+        if not (dt >= self.MIN_DT):
+            raise SimulationError(
+                f"sample time {dt} s is below the integrator's minimum {self.MIN_DT} s; use dt >= {self.MIN_DT}"
+            )
+        self.plant = plant
+        self.dt = float(dt)
+        self.actuators = dict(actuators or {})
+        unknown = sorted(set(self.actuators) - set(plant.elements))
+        if unknown:
+            raise SimulationError(f"actuators for unknown element(s) {unknown}; elements are {list(plant.elements)}")
+        for e in plant.elements:
+            self.actuators.setdefault(e, IdealActuator())
+        self.event_tolerance = event_tolerance
+
+    # --- helpers ---------------------------------------------------------------------------
+    def _vector(self, values: Mapping[str, float], names: Sequence[str], what: str) -> np.ndarray:
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise SimulationError(f"unknown {what} {unknown}; expected names from {list(names)}")
+        return np.array([float(values.get(n, 0.0)) for n in names])
+
+    def _stored_energy(self, mode: ModePlant, y: np.ndarray) -> float:
+        from bondgraph import C, I
+
+        total = 0.0
+        g = self.plant.graph
+        for n in self.plant.storage:
+            el = g.elements[n]
+            k = float(el.parameter.subs(self.plant.parameters))
+            if isinstance(el, I):
+                total += 0.5 * k * y[mode.output_index[f"f({n})"]] ** 2
+            elif isinstance(el, C):
+                total += 0.5 * k * y[mode.output_index[f"e({n})"]] ** 2
+        return total
+
+    # --- the run -------------------------------------------------------------------------------
+    def run(
+        self,
+        duration: float,
+        initial_storage: Mapping[str, float],
+        locked: set[str] | frozenset[str],
+        controller: Callable[[Measurement], Command],
+        initial_sigma: Mapping[str, float] | None = None,
+        initial_capacity: Mapping[str, float] | None = None,
+    ) -> SimulationOutput:
+        """Simulate ``duration`` seconds.
+
+        Parameters
+        ----------
+        initial_storage
+            Speed of every inertia [rad/s] and effort of every compliance [N m] at t = 0, by
+            element name (only the ones that are states of the initial mode are used).
+        locked
+            Initially locked elements.
+        controller
+            Called once per sample with a :class:`Measurement`; returns a :class:`Command`.
+        initial_sigma
+            Slip direction of initially slipping elements (default from the initial slip).
+        initial_capacity
+            Capacity of each element at t = 0 [N m] (actuator state).
+        """
+        n_steps = duration / self.dt
+        if abs(n_steps - round(n_steps)) > 1e-9:
+            raise SimulationError(
+                f"the sample time {self.dt} s does not divide the duration {duration} s; choose a duration that is "
+                "a whole number of samples"
+            )
+        n_steps = int(round(n_steps))
+        p = self.plant
+        unknown = sorted(set(locked) - set(p.elements))
+        if unknown:
+            raise SimulationError(f"unknown element(s) {unknown} in the initial mode; elements are {list(p.elements)}")
+        locked = frozenset(locked)
+        mode = p.mode(locked)
+        x = mode.state_from(initial_storage)
+        cap = self._vector(initial_capacity or {}, p.elements, "elements in initial_capacity")
+        for k, e in enumerate(p.elements):
+            self.actuators[e].reset(cap[k])
+        energy = np.zeros(len(p.one_ports))
+        sigma = np.ones(len(p.elements))
+        u = np.zeros(len(p.external_inputs))
+        y = mode.evaluate_outputs(x, u, cap, sigma)
+        for k, e in enumerate(p.elements):
+            slip = y[mode.output_index[f"f({e})"]]
+            given = (initial_sigma or {}).get(e)
+            sigma[k] = float(given) if given is not None else (1.0 if slip >= 0 else -1.0)
+        e0 = self._stored_energy(mode, y)
+        times, rows, switches = [], [], []
+        names = None
+        samples: dict[str, int] = {}
+        t = 0.0
+        for step in range(n_steps):
+            y = mode.evaluate_outputs(x, u, cap, sigma)
+            meas = Measurement(t, self._signals(mode, y, cap), locked)
+            cmd = controller(meas)
+            u_new = self._vector(cmd.inputs, p.external_inputs, "external inputs")
+            req = self._vector(cmd.capacity, p.elements, "elements in the capacity command")
+            cap_end = np.array([self.actuators[e].step(req[k], self.dt) for k, e in enumerate(p.elements)])
+            if step == 0:
+                u = u_new
+            if names is None:
+                names = [*meas.signals, *p.external_inputs, "mode"]
+            times.append(t)
+            rows.append([*meas.signals.values(), *u_new, len(locked)])
+            x, energy, mode, locked, sigma = self._sample(
+                t, x, energy, mode, locked, sigma, u_new, u_new, cap, cap_end, switches
+            )
+            key = "+".join(sorted(locked)) or "none"
+            samples[key] = samples.get(key, 0) + 1
+            u, cap = u_new, cap_end
+            t = (step + 1) * self.dt
+        y = mode.evaluate_outputs(x, u, cap, sigma)
+        meas = Measurement(t, self._signals(mode, y, cap), locked)
+        times.append(t)
+        rows.append([*meas.signals.values(), *u, len(locked)])
+        data = np.array(rows, dtype=float)
+        signals = {n: data[:, i] for i, n in enumerate(names)}
+        energy_by = {f"E({n})": float(v) for n, v in zip(p.one_ports, energy, strict=True)}
+        return SimulationOutput(
+            np.array(times), signals, switches, energy_by, e0, self._stored_energy(mode, y), samples
+        )
+
+    def _signals(self, mode: ModePlant, y: np.ndarray, cap: np.ndarray) -> dict[str, float]:
+        sig = {n: float(y[i]) for i, n in enumerate(mode.output_names)}
+        for k, e in enumerate(self.plant.elements):
+            sig[f"cap({e})"] = float(cap[k])
+        return sig
+
+    def _sample(self, t0, x, energy, mode, locked, sigma, u0, u1, c0, c1, switches):
+        """Integrate one sample, locating and applying every switch inside it."""
+        start, end = 0.0, 1.0
+        guard_count = 0
+        while start < end - 1e-15:
+            ua, ca_ = u0 + (u1 - u0) * start, c0 + (c1 - c0) * start
+            h = (end - start) * self.dt
+            x1, e1 = mode.advance(x, energy, ua, u1, ca_, c1, sigma, h)
+            g1 = mode.evaluate_guards(x1, u1, c1, sigma)
+            crossed = self._crossed(mode, locked, g1, c1)
+            if not crossed:
+                return x1, e1, mode, locked, sigma
+            # locate the first crossing by bisection in [start, end]
+            lo, hi = 0.0, 1.0
+            while (hi - lo) * h > self.event_tolerance:
+                mid = 0.5 * (lo + hi)
+                um, cm = ua + (u1 - ua) * mid, ca_ + (c1 - ca_) * mid
+                xm, _ = mode.advance(x, energy, ua, um, ca_, cm, sigma, mid * h)
+                gm = mode.evaluate_guards(xm, um, cm, sigma)
+                if self._crossed(mode, locked, gm, cm):
+                    hi = mid
+                else:
+                    lo = mid
+            frac = hi
+            ue, ce = ua + (u1 - ua) * frac, ca_ + (c1 - ca_) * frac
+            x, energy = mode.advance(x, energy, ua, ue, ca_, ce, sigma, frac * h)
+            ge = mode.evaluate_guards(x, ue, ce, sigma)
+            te = t0 + (start + frac * (end - start)) * self.dt
+            mode, locked, sigma, x = self._switch(te, mode, locked, sigma, x, ue, ce, ge, switches)
+            start = start + frac * (end - start)
+            guard_count += 1
+            if guard_count > 50:
+                raise SimulationError(
+                    f"more than 50 mode switches within the sample at t = {t0:.4f} s (chattering); "
+                    "check the friction capacities and the static/dynamic friction ratio"
+                )
+        return x, energy, mode, locked, sigma
+
+    def _crossed(self, mode: ModePlant, locked, g: np.ndarray, cap: np.ndarray) -> list[int]:
+        out = []
+        for k, e in enumerate(self.plant.elements):
+            if e in locked:
+                if g[k] > 0:
+                    out.append(k)
+            elif g[k] < 0 and cap[k] > 0:
+                out.append(k)
+        return out
+
+    @staticmethod
+    def _consistent(trial: ModePlant, xt, u, cap, sigma, storage: Mapping[str, float], residual: float) -> bool:
+        """Whether the speeds now are those of the locked mode (no jump in any speed).
+
+        ``residual`` is the slip left at the located instant; speeds may differ by a few
+        times that much (the ratios of the gear sets), but not by more.
+        """
+        after = trial.flows_of(xt, u, cap, sigma)
+        scale = max(1.0, max(abs(v) for v in storage.values()))
+        tol = 1e-6 * scale + 100.0 * abs(residual)
+        return all(abs(after[n] - storage[n]) <= tol for n in storage)
+
+    def _switch(self, te, mode, locked, sigma, x, u, cap, g, switches):
+        p = self.plant
+        storage = mode.flows_of(x, u, cap, sigma)
+        for k in self._crossed(mode, locked, g, cap):
+            e = p.elements[k]
+            if e in locked:  # break loose in the direction of the reaction
+                y = mode.evaluate_outputs(x, u, cap, sigma)
+                reaction = y[mode.output_index[f"e({e})"]]
+                new_locked = locked - {e}
+                sigma = sigma.copy()
+                sigma[k] = 1.0 if reaction >= 0 else -1.0
+                switches.append(ModeSwitch(te, e, "locked", "slipping",
+                                           f"reaction {reaction:.1f} N m exceeds static capacity"))
+            else:
+                trial = p.mode(locked | {e})
+                xt = trial.state_from(storage)
+                gt = trial.evaluate_guards(xt, u, cap, sigma)
+                y = mode.evaluate_outputs(x, u, cap, sigma)
+                residual = y[mode.output_index[f"f({e})"]]
+                if gt[k] <= 0 and self._consistent(trial, xt, u, cap, sigma, storage, residual):
+                    new_locked = locked | {e}
+                    y = trial.evaluate_outputs(xt, u, cap, sigma)
+                    switches.append(ModeSwitch(te, e, "slipping", "locked",
+                                               f"slip reached zero, reaction {y[trial.output_index[f'e({e})']]:.1f} "
+                                               "N m within static capacity"))
+                else:
+                    new_locked = locked
+                    sigma = sigma.copy()
+                    sigma[k] = -sigma[k]
+                    why = "capacity too low to lock" if gt[k] > 0 else "locking would need an impulse (tie-up)"
+                    switches.append(ModeSwitch(te, e, "slipping", "slipping", f"slip reversed ({why})"))
+            locked = frozenset(new_locked)
+        mode = p.mode(locked)
+        return mode, locked, sigma, mode.state_from(storage)

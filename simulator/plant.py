@@ -1,0 +1,357 @@
+"""The hybrid plant: a switched bond graph as one CasADi integrator per mode.
+
+For each mode (a set of locked switchable elements) the plant is built from the generated
+functions of that mode (:mod:`codegen`), never from sympy at run time:
+
+* the friction torque of every slipping element is part of the ODE:
+  :math:`\\tau_e = \\sigma_e\\,\\phi_e(|\\omega_e| + \\epsilon, c_e)`, where :math:`\\omega_e` is its
+  slip speed, :math:`c_e` its dynamic capacity [N m], :math:`\\phi_e` its friction law and
+  :math:`\\sigma_e = \\pm 1` the slip direction, constant while it slips (a slip reversal is an
+  event).  The offset :math:`\\epsilon` selects the one-sided limit of the law at zero slip, so
+  a Coulomb element that has just broken loose carries its full capacity;
+* the power into every one-port element is integrated alongside (energy bookkeeping);
+* inputs are interpolated linearly over a step (first-order hold of the actuator output);
+* time is normalised: one integrator serves any step length :math:`h`.
+
+Guards, evaluated from the same functions: the slip :math:`\\sigma_e \\omega_e` of slipping
+elements (lock-up when it reaches zero) and :math:`|\\tau_e| - c^s_e` of locked elements
+(break-loose when the reaction exceeds the static capacity).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from bondgraph import BondGraph, C, I, OnePort
+from codegen import make_functions
+from codegen.sx import to_sx
+
+__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "ModePlant"]
+
+SLIP_EPSILON = 1e-9
+"""Offset [rad/s] selecting the one-sided limit of a friction law at zero slip."""
+
+
+@dataclass(frozen=True)
+class FrictionSpec:
+    """The friction of one switchable element.
+
+    Attributes
+    ----------
+    torque
+        Friction torque [N m] as a sympy expression in ``slip`` and ``capacity``.
+    slip, capacity
+        The two symbols of ``torque``.
+    static_ratio
+        Static over dynamic capacity (lock-up holds while ``|reaction| <= ratio * capacity``).
+    """
+
+    torque: sp.Expr
+    slip: sp.Symbol
+    capacity: sp.Symbol
+    static_ratio: float = 1.0
+
+    @classmethod
+    def coulomb(cls, static_ratio: float = 1.0) -> FrictionSpec:
+        """Coulomb friction :math:`c\\,\\mathrm{sgn}(\\omega)`."""
+        w, c = sp.symbols("w c")
+        return cls(c * sp.sign(w), w, c, static_ratio)
+
+    @classmethod
+    def from_law(cls, law, static_ratio: float | None = None) -> FrictionSpec:
+        """From a law object with ``torque(slip, capacity, backend=SYMPY)`` (see :mod:`gearbox_models.friction`)."""
+        w, c = sp.symbols("w c")
+        from gearbox_models.friction import SYMPY  # the law library lives with the gearbox
+
+        expr = law.torque(w, c, backend=SYMPY)
+        ratio = static_ratio if static_ratio is not None else float(law.static_capacity(1.0))
+        return cls(sp.sympify(expr), w, c, ratio)
+
+
+class HybridPlant:
+    """A switched bond graph with friction elements, ready for hybrid simulation.
+
+    Parameters
+    ----------
+    graph
+        The bond graph; its switchable elements must have the modes ``slipping`` (an
+        effort source whose effort is the signal ``tau_<name>``) and ``locked``.
+    friction
+        Element -> :class:`FrictionSpec` for every switchable element.
+    parameters
+        Values of all parameters of the graph (by name).
+    external_inputs
+        The signals the controller and the scenario set (e.g. ``pedal``, ``tau_int``,
+        ``grade``, or ``tau_in``), in order; every other signal must be a friction torque.
+    rtol, atol
+        Tolerances of the plant integrator (per step, on states and energy accumulators).
+    min_steps
+        Dormand-Prince steps per sample to start from (doubled until the tolerance is met).
+    compile
+        Compile each mode's functions to C (cached on disk by a hash of the source); falls
+        back to CasADi's virtual machine when no C compiler is found.
+    """
+
+    SLIPPING = "slipping"
+    LOCKED = "locked"
+
+    def __init__(
+        self,
+        graph: BondGraph,
+        friction: Mapping[str, FrictionSpec],
+        parameters: Mapping[str, float],
+        external_inputs: Sequence[str],
+        *,
+        rtol: float = 1e-9,
+        atol: float = 1e-9,
+        min_steps: int = 4,
+        compile: bool = True,
+    ):
+        self.graph = graph
+        self.elements = tuple(s.name for s in graph.switched)
+        missing = [e for e in self.elements if e not in friction]
+        if missing:
+            raise ValueError(f"no friction law for switchable element(s) {missing}; give one for each")
+        self.friction = {e: friction[e] for e in self.elements}
+        self.parameters = dict(parameters)
+        self.external_inputs = tuple(external_inputs)
+        self.rtol, self.atol = rtol, atol
+        if min_steps not in _STEP_COUNTS:
+            raise ValueError(f"min_steps must be one of {_STEP_COUNTS}, found {min_steps}")
+        self.min_steps = min_steps
+        self.compile = compile
+        self._modes: dict[frozenset[str], ModePlant] = {}
+        self.one_ports = tuple(n for n, el in graph.elements.items() if isinstance(el, OnePort))
+        self.storage = tuple(n for n, el in graph.elements.items() if isinstance(el, (I, C)))
+        self.all_signals = _signals_in_order(graph)
+        extra = [s for s in self.all_signals if s not in self.external_inputs and s not in self._torque_signals]
+        if extra:
+            raise ValueError(
+                f"signals {extra} are neither external inputs nor friction torques; add them to external_inputs"
+            )
+
+    @cached_property
+    def _torque_signals(self) -> dict[str, str]:
+        return {f"tau_{e}": e for e in self.elements}
+
+    def mode_dict(self, locked: frozenset[str]) -> dict[str, str]:
+        """Bond-graph mode for a set of locked elements."""
+        return {e: (self.LOCKED if e in locked else self.SLIPPING) for e in self.elements}
+
+    def mode(self, locked: frozenset[str] | set[str]) -> ModePlant:
+        """The integrator and guards of the mode that locks ``locked`` (built once, cached)."""
+        key = frozenset(locked)
+        if key not in self._modes:
+            self._modes[key] = ModePlant(self, key)
+        return self._modes[key]
+
+
+def _signals_in_order(graph: BondGraph) -> tuple[str, ...]:
+    out: dict[str, None] = {}
+    for el in graph.elements.values():
+        for s in el.signal_symbols():
+            out.setdefault(s.name, None)
+    return tuple(out)
+
+
+class ModePlant:
+    """One mode of a :class:`HybridPlant`: integrator, guards, outputs, state mapping."""
+
+    def __init__(self, plant: HybridPlant, locked: frozenset[str]):
+        self.plant = plant
+        self.locked = locked
+        self.slipping = tuple(e for e in plant.elements if e not in locked)
+        model = plant.graph.derive(plant.mode_dict(locked))
+        self.model = model
+        specs = {}
+        for n in plant.one_ports:
+            specs[f"e({n})"] = f"e({n})"
+            specs[f"f({n})"] = f"f({n})"
+        self.fns = make_functions(model, specs, plant.parameters, inputs=list(plant.all_signals), jacobians=False)
+        self.state_elements = self.fns.state_elements
+        self.n_x = self.fns.n_states
+        self._build()
+
+    # --- symbolic assembly -----------------------------------------------------------------
+    _last_steps = 4
+
+    def _build(self) -> None:
+        p = self.plant
+        nx, ne = self.n_x, len(p.external_inputs)
+        x = ca.SX.sym("x", nx)
+        u_ext = ca.SX.sym("u", ne)
+        cap = ca.SX.sym("cap", len(p.elements))
+        sigma = ca.SX.sym("sigma", len(p.elements))
+        names = self.fns.output_names
+        index = {n: i for i, n in enumerate(names)}
+        # slip speeds do not depend on the torques: evaluate the outputs with zero torques first
+        u0 = self._assemble_inputs(u_ext, {})
+        y0 = self.fns.outputs(x, u0)
+        torques = {}
+        for k, e in enumerate(p.elements):
+            if e in self.locked:
+                continue
+            spec = p.friction[e]
+            slip = y0[index[f"f({e})"]]
+            torques[e] = sigma[k] * to_sx(
+                spec.torque, {spec.slip: ca.fabs(slip) + SLIP_EPSILON, spec.capacity: cap[k]}
+            )
+        u = self._assemble_inputs(u_ext, torques)
+        xdot = self.fns.dynamics(x, u)
+        y = self.fns.outputs(x, u)
+        power = ca.vertcat(*[y[index[f"e({n})"]] * y[index[f"f({n})"]] for n in p.one_ports])
+        guards = []
+        for k, e in enumerate(p.elements):
+            if e in self.locked:
+                guards.append(ca.fabs(y[index[f"e({e})"]]) - p.friction[e].static_ratio * cap[k])
+            else:
+                guards.append(sigma[k] * y[index[f"f({e})"]])
+        self.outputs = ca.Function("outputs", [x, u_ext, cap, sigma], [y], ["x", "u", "cap", "sigma"], ["y"])
+        self.guards = ca.Function("guards", [x, u_ext, cap, sigma], [ca.vertcat(*guards)])
+        self.output_names = names
+        self.output_index = index
+        self.powers = ca.Function("powers", [x, u_ext, cap, sigma], [power])
+        self._integrator(x, u_ext, cap, sigma, xdot, power)
+
+    def _assemble_inputs(self, u_ext: ca.SX, torques: Mapping[str, ca.SX]) -> ca.SX:
+        p = self.plant
+        parts = []
+        for s in p.all_signals:
+            if s in p._torque_signals:
+                parts.append(torques.get(p._torque_signals[s], ca.SX(0)))
+            else:
+                parts.append(u_ext[p.external_inputs.index(s)])
+        return ca.vertcat(*parts)
+
+    def _integrator(self, x, u_ext, cap, sigma, xdot, power) -> None:
+        """Dormand-Prince 5(4) over normalised time ``s in [0, 1]``, states ``[x, E, s]``.
+
+        Inputs are interpolated in ``s``.  :meth:`advance` takes ``N`` equal steps in one
+        CasADi call and doubles ``N`` until the embedded error estimate meets the tolerances.
+        """
+        p = self.plant
+        ne, nc = len(p.external_inputs), len(p.elements)
+        n_e = len(p.one_ports)
+        z = ca.SX.sym("z", self.n_x + n_e + 1)
+        par = ca.SX.sym("par", 2 * ne + 2 * nc + nc + 1)
+        u0, u1 = par[:ne], par[ne : 2 * ne]
+        c0, c1 = par[2 * ne : 2 * ne + nc], par[2 * ne + nc : 2 * ne + 2 * nc]
+        sig, h = par[2 * ne + 2 * nc : 2 * ne + 3 * nc], par[-1]
+        f = ca.Function("f", [x, u_ext, cap, sigma], [xdot, power])
+        s = z[-1]
+        xd, pw = f(z[: self.n_x], u0 + (u1 - u0) * s, c0 + (c1 - c0) * s, sig)
+        rhs = ca.Function("rhs", [z, par], [ca.vertcat(h * xd, h * pw, 1)])
+        ds = ca.SX.sym("ds")
+        k = []
+        for i in range(7):
+            zi = z + ds * sum((_DP_A[i][j] * k[j] for j in range(i)), ca.SX.zeros(z.shape))
+            k.append(rhs(zi, par))
+        z5 = z + ds * sum(b * kk for b, kk in zip(_DP_B5, k, strict=True))
+        err = ds * sum((b5 - b4) * kk for b5, b4, kk in zip(_DP_B5, _DP_B4, k, strict=True))
+        scale = p.atol + p.rtol * ca.fmax(ca.fabs(z), ca.fabs(z5))
+        key = f"{self.plant.graph.name}|{'+'.join(sorted(self.locked))}".encode()
+        tag = "m" + hashlib.sha1(key).hexdigest()[:10]
+        self._dp_step = ca.Function(f"{tag}_dp_step", [z, par, ds], [z5, ca.mmax(ca.fabs(err) / scale)])
+        self._steppers: dict[int, ca.Function] = {}
+        for n in _STEP_COUNTS:
+            acc = self._dp_step.mapaccum("acc", n, [0], [0])
+            z0, pp = ca.MX.sym("z0", z.numel()), ca.MX.sym("par", par.numel())
+            zs, errs = acc(z0, pp, 1.0 / n)
+            self._steppers[n] = ca.Function(f"{tag}_steps{n}", [z0, pp], [zs[:, -1], ca.mmax(errs)])
+        self.n_energy = n_e
+        self.compiled = False
+        if self.plant.compile:
+            self._compile(tag)
+
+    def _compile(self, tag: str) -> None:
+        """Compile steppers, guards and outputs to C (cached on disk); keep SX if no compiler."""
+        from codegen import CodegenError, compile_functions
+
+        named = {
+            "guards": ca.Function(f"{tag}_guards", self.guards.sx_in(), self.guards.call(self.guards.sx_in())),
+            "outputs": ca.Function(f"{tag}_outputs", self.outputs.sx_in(), self.outputs.call(self.outputs.sx_in())),
+        }
+        funcs = [*self._steppers.values(), *named.values()]
+        try:
+            lib = compile_functions(funcs, name=f"plant_{tag}")
+        except CodegenError as exc:  # no compiler: the SX functions work, only slower
+            self.compile_error = str(exc)
+            return
+        self._steppers = {n: lib[f.name()] for n, f in self._steppers.items()}
+        self.guards = lib[named["guards"].name()]
+        self.outputs = lib[named["outputs"].name()]
+        self.compiled = True
+
+    # --- numeric use -------------------------------------------------------------------------
+    def advance(self, x, energy, u0, u1, c0, c1, sigma, h):
+        """Integrate over ``h`` seconds; inputs interpolated from ``(u0, c0)`` to ``(u1, c1)``.
+
+        Raises
+        ------
+        RuntimeError
+            If the error estimate stays above tolerance with 1024 steps.
+        """
+        z0 = np.concatenate([x, energy, [0.0]])
+        pvec = np.concatenate([u0, u1, c0, c1, sigma, [h]])
+        n = self._last_steps
+        while True:
+            zf, err = self._steppers[n](z0, pvec)
+            if float(err) <= 1.0 or n >= _STEP_COUNTS[-1]:
+                break
+            n *= 2
+        # start the next call from the step count that sufficed, trying fewer now and then
+        self._last_steps = max(self.plant.min_steps, n // 2) if float(err) < 0.05 else n
+        if float(err) > 1.0:
+            raise RuntimeError(f"plant integration did not meet its tolerance over {h} s (error {float(err):.3g})")
+        zf = np.asarray(zf).ravel()
+        return zf[: self.n_x], zf[self.n_x : self.n_x + self.n_energy]
+
+    def evaluate_guards(self, x, u, cap, sigma) -> np.ndarray:
+        """Guard values (see the module docstring) at one point."""
+        return np.asarray(self.guards(x, u, cap, sigma)).ravel()
+
+    def evaluate_outputs(self, x, u, cap, sigma) -> np.ndarray:
+        """Every element effort and flow at one point, in :attr:`output_names` order."""
+        return np.asarray(self.outputs(x, u, cap, sigma)).ravel()
+
+    def flows_of(self, x, u, cap, sigma) -> dict[str, float]:
+        """Flow of every storage element (I) and effort of every C, for state mapping."""
+        y = self.evaluate_outputs(x, u, cap, sigma)
+        out = {}
+        for n in self.plant.storage:
+            el = self.plant.graph.elements[n]
+            key = f"f({n})" if isinstance(el, I) else f"e({n})"
+            out[n] = float(y[self.output_index[key]])
+        return out
+
+    def state_from(self, storage_values: Mapping[str, float]) -> np.ndarray:
+        """This mode's state from the flows (I) / displacements (C) of the storage elements."""
+        vals = []
+        for n in self.state_elements:
+            el = self.plant.graph.elements[n]
+            v = storage_values[n]
+            vals.append(v * float(el.parameter.subs(self.plant.parameters)) if isinstance(el, C) else v)
+        return np.array(vals, dtype=float)
+
+
+_STEP_COUNTS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
+
+# Dormand-Prince 5(4) tableau
+_DP_A = [
+    [],
+    [1 / 5],
+    [3 / 40, 9 / 40],
+    [44 / 45, -56 / 15, 32 / 9],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+    [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+]
+_DP_B5 = [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0]
+_DP_B4 = [5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40]
