@@ -209,7 +209,7 @@ class HybridSimulator:
                 f"the sample time {self.dt} s does not divide the duration {duration} s; choose a duration that is "
                 "a whole number of samples"
             )
-        n_steps = int(round(n_steps))
+        n_steps = round(n_steps)
         p = self.plant
         unknown = sorted(set(locked) - set(p.elements))
         if unknown:
