@@ -1,0 +1,197 @@
+"""CasADi functions -> C -> a cached shared library -> ``casadi.external``.
+
+The functions are written into one C file with :class:`casadi.CodeGenerator`, compiled
+with the system C compiler (``gcc -O2 -shared -fPIC`` by default) and loaded back with
+:func:`casadi.external`.  The shared library is cached on disk under a name that holds a
+hash of the generated C source (and of the compiler command), so a model compiles once
+per machine: later runs, and other processes, load the cached file.
+
+Cache directory: ``$BONDSHIFT_CACHE`` if set, else ``.bondshift-cache/`` under the
+current working directory.  Compiler: the ``compiler`` argument, else ``$CC``, else the
+first of ``gcc``, ``cc``, ``clang`` on the ``PATH``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+
+import casadi as ca
+
+from .errors import CompilationError, CompilerNotFoundError
+
+__all__ = [
+    "DEFAULT_FLAGS",
+    "CompiledLibrary",
+    "compile_functions",
+    "default_cache_dir",
+    "find_compiler",
+    "generate_source",
+]
+
+DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-shared", "-fPIC")
+"""Compiler flags of the shared library (``-lm`` is appended after the source)."""
+
+_CANDIDATES = ("gcc", "cc", "clang")
+
+
+def default_cache_dir() -> Path:
+    """``$BONDSHIFT_CACHE`` if set, else ``./.bondshift-cache`` (created on first use)."""
+    env = os.environ.get("BONDSHIFT_CACHE")
+    return Path(env) if env else Path.cwd() / ".bondshift-cache"
+
+
+def find_compiler(compiler: str | None = None) -> str:
+    """The path of the C compiler to use.
+
+    Parameters
+    ----------
+    compiler
+        A command name or path; default ``$CC``, else the first of ``gcc``, ``cc``, ``clang``.
+
+    Raises
+    ------
+    CompilerNotFoundError
+        When the requested compiler (or none of the candidates) is on the ``PATH``.
+    """
+    requested = compiler or os.environ.get("CC")
+    candidates = (requested,) if requested else _CANDIDATES
+    for c in candidates:
+        found = shutil.which(c)
+        if found:
+            return found
+    tried = ", ".join(candidates)
+    raise CompilerNotFoundError(
+        f"no C compiler found (tried {tried}); install gcc (e.g. 'apt-get install gcc') or set $CC / pass "
+        "compiler=..., or use the pure CasADi functions (compiled=False), which need no compiler"
+    )
+
+
+def _c_name(name: str) -> str:
+    out = re.sub(r"_+", "_", re.sub(r"\W", "_", name)).strip("_")
+    return out if re.match(r"^[A-Za-z]", out) else f"f_{out}"
+
+
+def generate_source(functions: Sequence[ca.Function], name: str = "bondshift") -> str:
+    """The C source of ``functions`` in one file (CasADi's code generator, no header)."""
+    cg = ca.CodeGenerator(f"{_c_name(name)}.c", {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    return cg.dump()
+
+
+@dataclass(frozen=True)
+class CompiledLibrary:
+    """A loaded shared library of generated functions.
+
+    Attributes
+    ----------
+    path
+        The shared library on disk.
+    source_hash
+        Hash of the C source and compiler command (the cache key).
+    functions
+        Function name -> the :func:`casadi.external` function (same signature as the SX one).
+    cached
+        ``True`` when the library was found in the cache (no compiler run).
+    """
+
+    path: Path
+    source_hash: str
+    functions: Mapping[str, ca.Function]
+    cached: bool
+
+    def __getitem__(self, name: str) -> ca.Function:
+        return self.functions[name]
+
+
+def compile_functions(
+    functions: Sequence[ca.Function],
+    *,
+    name: str = "bondshift",
+    cache_dir: str | os.PathLike | None = None,
+    compiler: str | None = None,
+    flags: Sequence[str] = DEFAULT_FLAGS,
+) -> CompiledLibrary:
+    """Compile ``functions`` into one cached shared library and load them back.
+
+    Parameters
+    ----------
+    functions
+        CasADi functions with distinct names that are valid C identifiers.
+    name
+        Stem of the file names in the cache (the hash is appended).
+    cache_dir
+        Where the ``.c`` and ``.so`` files live (default :func:`default_cache_dir`).
+    compiler, flags
+        The compiler (see :func:`find_compiler`) and its flags.
+
+    Returns
+    -------
+    CompiledLibrary
+        With one external function per input function, under the same name.
+
+    Raises
+    ------
+    CompilerNotFoundError
+        If the library is not cached and no compiler is found.
+    CompilationError
+        If the compiler fails (its message and the source path are included).
+    """
+    functions = list(functions)
+    names = [f.name() for f in functions]
+    if len(set(names)) != len(names):
+        raise CompilationError(f"function names must be distinct to share a library, found {names}")
+    source = generate_source(functions, name)
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = hashlib.sha256()
+    key.update(source.encode())
+    key.update(("\0".join(flags) + "\0" + (compiler or os.environ.get("CC") or "") + ca.__version__).encode())
+    digest = key.hexdigest()[:20]
+    stem = f"{_c_name(name)[:80]}_{digest}"
+    so_path = cache / f"{stem}.so"
+    cached = so_path.exists()
+    if not cached:
+        cc = find_compiler(compiler)
+        cache.mkdir(parents=True, exist_ok=True)
+        c_path = cache / f"{stem}.c"
+        _atomic_write(c_path, source)
+        _compile(cc, flags, c_path, so_path)
+    loaded = {n: ca.external(n, str(so_path)) for n in names}
+    return CompiledLibrary(so_path, digest, MappingProxyType(loaded), cached)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _compile(cc: str, flags: Sequence[str], c_path: Path, so_path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=so_path.parent, prefix=so_path.name + ".", suffix=".tmp")
+    os.close(fd)
+    cmd = [cc, *flags, "-o", tmp, str(c_path), "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
+    if proc.returncode != 0:
+        Path(tmp).unlink(missing_ok=True)
+        tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
+        raise CompilationError(
+            f"{Path(cc).name} failed (exit {proc.returncode}) on {c_path}:\n{tail}\n"
+            "check that the compiler works (e.g. 'gcc --version') or use compiled=False"
+        )
+    os.chmod(tmp, 0o755)
+    os.replace(tmp, so_path)
