@@ -249,6 +249,7 @@ class HybridSimulator:
             x, energy, mode, locked, sigma = self._sample(
                 t, x, energy, mode, locked, sigma, u_new, u_new, cap, cap_end, switches
             )
+            sigma = self._open_directions(mode, locked, sigma, x, u_new, cap_end)
             key = "+".join(sorted(locked)) or "none"
             samples[key] = samples.get(key, 0) + 1
             u, cap = u_new, cap_end
@@ -263,6 +264,23 @@ class HybridSimulator:
         return SimulationOutput(
             np.array(times), signals, switches, energy_by, e0, self._stored_energy(mode, y), samples
         )
+
+    def _open_directions(self, mode, locked, sigma, x, u, cap):
+        """Open elements (zero capacity) take the direction of their slip at each sample end.
+
+        Their slip may reverse without an event (no torque depends on it but drag terms); the
+        direction is refreshed so that a drag law always opposes the slip.
+        """
+        open_ = [k for k, e in enumerate(self.plant.elements) if e not in locked and cap[k] == 0]
+        if not open_:
+            return sigma
+        y = mode.evaluate_outputs(x, u, cap, sigma)
+        sigma = sigma.copy()
+        for k in open_:
+            slip = y[mode.output_index[f"f({self.plant.elements[k]})"]]
+            if slip != 0:
+                sigma[k] = 1.0 if slip > 0 else -1.0
+        return sigma
 
     def _signals(self, mode: ModePlant, y: np.ndarray, cap: np.ndarray) -> dict[str, float]:
         sig = {n: float(y[i]) for i, n in enumerate(mode.output_names)}
