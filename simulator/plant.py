@@ -139,7 +139,18 @@ class HybridPlant:
 
     @cached_property
     def _torque_signals(self) -> dict[str, str]:
-        return {f"tau_{e}": e for e in self.elements}
+        """Torque signal -> element: the input of each element's slipping-mode effort source."""
+        out = {}
+        for e in self.elements:
+            law = self.graph.elements[e].modes.get(self.SLIPPING)
+            names = [s.name for s in law.signal_symbols()] if law is not None else []
+            if law is None or len(names) != 1:
+                raise ValueError(
+                    f"switchable element {e!r} needs a mode {self.SLIPPING!r} that is an effort source driven by one "
+                    f"torque signal; found {law!r}"
+                )
+            out[names[0]] = e
+        return out
 
     def mode_dict(self, locked: frozenset[str]) -> dict[str, str]:
         """Bond-graph mode for a set of locked elements."""

@@ -1,0 +1,419 @@
+"""The powertrain as one bond graph: engine, torque converter, 7-speed gearbox, driveline, vehicle.
+
+Structure (power flows left to right; ``[x]`` is the state an element contributes when it is
+in integral causality)::
+
+    engine_torque (Se) --> engine_shaft (1) --> engine (I) [w_e]
+                               |  \\
+                slip_LU (0) --LU   slip_converter (0) -- converter_fluid (R)
+                               |  /
+                      gearbox.input = R3 (1) --> turbine (I) [w_t], converter_stator (R)
+                               |
+                       the 7-speed gearbox (component, states w_R3, w_C2, w_R2 preferred)
+                               |
+                      gearbox.output = R2 (1) --> final_drive (TF, 1/3.2)
+                               |
+                          halfshaft (0) --> halfshaft_twist (1): halfshaft_spring (C) [theta_hs],
+                               |                                   halfshaft_damper (R)
+                          wheel_hub (1) --> wheels (I) [w_w]
+                               |
+                             tyre (TF, r_w) --> vehicle_body (1): vehicle (I) [v], rolling_resistance (R),
+                                                                 aero_drag (R), grade_force (Se)
+
+Elements and laws (SI units: N m, rad/s, N, m/s):
+
+* ``engine_torque``: :math:`T_e = \\text{pedal}\\,T_{full}(\\omega_e) - \\tau_{int}`, with the
+  full-load curve :math:`T_{full}` piecewise linear in the engine speed (signals ``pedal``
+  [0..1] and ``tau_int`` [N m], the torque intervention);
+* ``engine``: engine with converter pump, lumped (state ``w_e``);
+* ``LU``: the lock-up clutch, switched like a gearbox clutch (``locked``: zero slip, the
+  torque a reaction; ``slipping``: the torque input ``tau_LU``);
+* the converter as a two-port resistive field split into two one-ports, both modulated by
+  the engine speed state and their own bond flow:
+
+  - ``converter_fluid`` on the pump-turbine slip :math:`\\omega_e - \\omega_t`: the pump torque
+    :math:`T_p = \\omega_e |\\omega_e| / K(SR)^2` (absorbed from the engine, delivered to the
+    turbine);
+  - ``converter_stator`` on the turbine speed: the stator reaction
+    :math:`-(TR(SR) - 1)\\,T_p` (power *out* of it: the torque multiplication), so that the
+    turbine receives :math:`T_t = TR(SR)\\,T_p`;
+
+  with :math:`SR = \\min(\\max(\\omega_t / \\max(\\omega_e, \\epsilon), 0), 1)` (the forward-drive
+  map).  They are R elements rather than effort sources because their laws need the
+  turbine speed, which is not a state when the lock-up clutch is locked (it is then tied
+  rigidly to ``w_e``); an R's law may use its bond flow, which the derivation always
+  knows.  The pair dissipates :math:`T_p\\,\\omega_e\\,(1 - TR\\cdot SR) \\ge 0` in drive.
+  Coasting (SR > 1, turbine overrunning with the lock-up open) is outside the map: SR is
+  clipped to 1, where ``K(1) = 35`` still gives a positive pump torque, so there the
+  coupling would *deliver* power :math:`T_p |\\omega_e - \\omega_t|`; a coast map (or
+  ``K -> oo`` at SR = 1) is needed before simulating tip-outs with the lock-up open;
+* ``turbine``: the turbine inertia on the gearbox input ring R3;
+* ``final_drive``: :math:`\\omega_{hs} = \\omega_{R2}/i_{fd}`;
+* the half shafts: spring and damper in parallel on the twist rate
+  :math:`\\omega_{hs} - \\omega_w` (state ``theta_hs``, the twist [rad]);
+* ``wheels`` (state ``w_w``), ``tyre`` (:math:`v = r_w\\,\\omega_w`), ``vehicle`` (state ``v``);
+* road load: ``rolling_resistance`` :math:`m g c_{rr} \\tanh(v/v_\\epsilon)` (a smooth sign),
+  ``aero_drag`` :math:`\\tfrac12 \\rho C_d A\\, v|v|`, ``grade_force`` :math:`-m g \\sin(\\text{grade})`
+  (signal ``grade`` [rad], uphill positive).
+
+States found by the derivation (checked in ``tests/test_powertrain.py``):
+
+======================================================  ==================================
+mode                                                    states
+======================================================  ==================================
+a gear, LU locked                                       ``w_e, theta_hs, v``
+a gear, LU slipping                                     ``w_e, w_R3, theta_hs, v``
+3->4 shift (Cl2 locked, Cl1, Cl3 slipping), LU locked   ``w_e, w_C2, theta_hs, v``
+3->4 shift, LU slipping                                 ``w_e, w_R3, w_C2, theta_hs, v``
+======================================================  ==================================
+
+The turbine, the other gearbox members and the wheels follow rigidly (derivative
+causality): the wheels are tied to the vehicle by the tyre, so ``v`` carries both.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
+
+import sympy as sp
+
+from bondgraph import (
+    FLOW,
+    TF,
+    BondGraph,
+    Builder,
+    C,
+    DerivationError,
+    I,
+    ModeError,
+    Model,
+    OneJunction,
+    R,
+    Se,
+    ZeroJunction,
+)
+
+from .modes import mode_for
+from .seven_speed import seven_speed_component
+from .shift_elements import LOCKED, SLIPPING, shift_element
+from .shift_table import SHIFT_TABLE, shift_elements_of_shift
+from .vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameterError, PowertrainParameters, rpm
+
+__all__ = [
+    "AERO_DRAG",
+    "CONVERTER_FLUID",
+    "CONVERTER_STATOR",
+    "ENGINE",
+    "ENGINE_SHAFT",
+    "ENGINE_TORQUE",
+    "FINAL_DRIVE",
+    "GEARBOX",
+    "GRADE_FORCE",
+    "HALFSHAFT",
+    "HALFSHAFT_DAMPER",
+    "HALFSHAFT_SPRING",
+    "HALFSHAFT_TWIST",
+    "LOCKUP",
+    "ROLLING_RESISTANCE",
+    "SIGNALS",
+    "STATE_SYMBOLS",
+    "TURBINE",
+    "TYRE",
+    "VEHICLE",
+    "VEHICLE_BODY",
+    "WHEELS",
+    "WHEEL_HUB",
+    "converter_capacity_factor",
+    "converter_pump_torque",
+    "converter_speed_ratio",
+    "converter_torque_ratio",
+    "derive_powertrain",
+    "full_load_torque",
+    "gear_mode",
+    "piecewise_linear",
+    "powertrain",
+    "powertrain_mode",
+    "shift_mode",
+]
+
+ENGINE = "engine"
+"""Engine with converter pump, lumped (I, state ``w_e``)."""
+ENGINE_TORQUE = "engine_torque"
+"""The engine's combustion torque (Se, modulated by ``pedal`` and ``tau_int``)."""
+ENGINE_SHAFT = "engine_shaft"
+LOCKUP = "LU"
+"""The lock-up clutch (switched, modes ``locked``/``slipping``, torque input ``tau_LU``)."""
+CONVERTER_FLUID = "converter_fluid"
+"""Pump-turbine fluid torque ``T_p`` on the converter slip (state-modulated R)."""
+CONVERTER_STATOR = "converter_stator"
+"""Stator reaction ``-(TR - 1) T_p`` on the turbine (state-modulated R)."""
+TURBINE = "turbine"
+"""Converter turbine inertia on the gearbox input R3 (I, state ``w_t``)."""
+GEARBOX = "gearbox"
+"""Prefix of the gearbox component: shift elements are ``gearbox.Cl1`` ... ``gearbox.Br2``."""
+FINAL_DRIVE = "final_drive"
+HALFSHAFT = "halfshaft"
+HALFSHAFT_TWIST = "halfshaft_twist"
+HALFSHAFT_SPRING = "halfshaft_spring"
+"""Half-shaft compliance (C, state ``theta_hs``, the twist [rad])."""
+HALFSHAFT_DAMPER = "halfshaft_damper"
+WHEEL_HUB = "wheel_hub"
+WHEELS = "wheels"
+"""All wheels (I, state ``w_w``)."""
+TYRE = "tyre"
+VEHICLE_BODY = "vehicle_body"
+VEHICLE = "vehicle"
+"""Vehicle translation (I, state ``v`` [m/s])."""
+ROLLING_RESISTANCE = "rolling_resistance"
+AERO_DRAG = "aero_drag"
+GRADE_FORCE = "grade_force"
+
+W_E, W_T, W_W, V, THETA_HS = sp.symbols("w_e w_t w_w v theta_hs")
+STATE_SYMBOLS = {
+    ENGINE: W_E,
+    TURBINE: W_T,
+    HALFSHAFT_SPRING: THETA_HS,
+    WHEELS: W_W,
+    VEHICLE: V,
+}
+"""Storage element -> its state symbol (outside the gearbox, whose members are ``w_<member>``)."""
+PEDAL, TAU_INT, GRADE = sp.symbols("pedal tau_int grade")
+SIGNALS = {"pedal": "[-] 0..1", "tau_int": "[N m] torque intervention", "grade": "[rad] road grade, uphill > 0",
+           "tau_LU": "[N m] lock-up clutch torque while slipping"}
+"""Input signals of the powertrain besides the gearbox's ``tau_Cl1 .. tau_Br2`` [N m]."""
+
+
+# --- maps ------------------------------------------------------------------------------------
+def piecewise_linear(x: sp.Expr, xs: Sequence[float], ys: Sequence[float]) -> sp.Expr:
+    """Linear interpolation of ``(xs, ys)`` at ``x``, held constant outside ``[xs[0], xs[-1]]``.
+
+    Parameters
+    ----------
+    x
+        Where to interpolate (any sympy expression).
+    xs, ys
+        Breakpoints (strictly increasing) and values, of equal length (at least two).
+
+    Returns
+    -------
+    sympy.Expr
+        A ``Piecewise`` (continuous; each segment linear in ``x``).
+
+    Raises
+    ------
+    ValueError
+        For fewer than two breakpoints, lengths that differ or unsorted breakpoints.
+    """
+    xs, ys = [float(v) for v in xs], [float(v) for v in ys]
+    if len(xs) != len(ys) or len(xs) < 2:
+        raise ValueError(f"piecewise_linear needs at least two breakpoints and as many values, got {len(xs)} and "
+                         f"{len(ys)}")
+    if any(b <= a for a, b in itertools.pairwise(xs)):
+        raise ValueError(f"piecewise_linear: breakpoints must be strictly increasing, found {xs}")
+    x = sp.sympify(x)
+    pieces = [(sp.Float(ys[0]), x <= xs[0])]
+    for k in range(len(xs) - 1):
+        x0, y0, x1, y1 = xs[k], ys[k], xs[k + 1], ys[k + 1]
+        slope = (y1 - y0) / (x1 - x0)
+        segment = sp.Float(y0) if slope == 0 else sp.Float(y0) + sp.Float(slope) * (x - x0)
+        pieces.append((segment, x <= x1))
+    pieces.append((sp.Float(ys[-1]), True))
+    return sp.Piecewise(*pieces)
+
+
+def full_load_torque(w_e: sp.Expr = W_E, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Full-load engine torque [N m] at engine speed ``w_e`` [rad/s]."""
+    return piecewise_linear(w_e, [rpm(n) for n in params.full_load_speeds_rpm], params.full_load_torques)
+
+
+def converter_speed_ratio(w_pump: sp.Expr, w_turbine: sp.Expr,
+                          params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """``SR = w_t / max(w_p, guard)`` clipped to ``[0, 1]`` (the forward-drive map) [-]."""
+    raw = w_turbine / sp.Max(w_pump, sp.Float(params.speed_ratio_guard))
+    return sp.Min(sp.Max(raw, 0), 1)
+
+
+def converter_capacity_factor(sr: sp.Expr, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Capacity factor ``K(SR)`` [rad/s/sqrt(N m)]."""
+    return piecewise_linear(sr, params.converter_k_speed_ratios, params.converter_capacity_factors)
+
+
+def converter_torque_ratio(sr: sp.Expr, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Torque ratio ``TR(SR) = T_t / T_p`` [-]."""
+    return piecewise_linear(sr, params.converter_tr_speed_ratios, params.converter_torque_ratios)
+
+
+def converter_pump_torque(w_pump: sp.Expr, w_turbine: sp.Expr,
+                          params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Pump torque ``T_p = sign(w_p) (w_p / K(SR))^2`` [N m], speeds in rad/s."""
+    k = converter_capacity_factor(converter_speed_ratio(w_pump, w_turbine, params), params)
+    return w_pump * sp.Abs(w_pump) / k**2
+
+
+def _stator_torque(w_pump: sp.Expr, w_turbine: sp.Expr, params: PowertrainParameters) -> sp.Expr:
+    """``(TR(SR) - 1) T_p`` [N m]: what the stator adds to the turbine torque."""
+    tr = converter_torque_ratio(converter_speed_ratio(w_pump, w_turbine, params), params)
+    return (tr - 1) * converter_pump_torque(w_pump, w_turbine, params)
+
+
+# --- the graph ---------------------------------------------------------------------------------
+def powertrain(params: PowertrainParameters = DEFAULT_POWERTRAIN, *, lockup_default: str = LOCKED) -> BondGraph:
+    """The powertrain bond graph (see the module docstring), every parameter a number.
+
+    Parameters
+    ----------
+    params
+        The physical data.
+    lockup_default
+        Mode of the lock-up clutch ``LU`` when a derivation does not name it
+        (``"locked"`` or ``"slipping"``).  The gearbox shift elements default to slipping.
+
+    Returns
+    -------
+    BondGraph
+        Closed (no ports).  Switched elements: ``LU`` and ``gearbox.Cl1 .. gearbox.Br2``;
+        use :func:`gear_mode` / :func:`shift_mode` to name a mode.
+
+    Raises
+    ------
+    PowertrainParameterError
+        If ``params`` is not a :class:`PowertrainParameters`.
+    ModeError
+        For an unknown ``lockup_default``.
+    """
+    if not isinstance(params, PowertrainParameters):
+        raise PowertrainParameterError(f"params must be a PowertrainParameters, found {type(params).__name__}")
+    if lockup_default not in (LOCKED, SLIPPING):
+        raise ModeError(f"lockup_default must be {LOCKED!r} or {SLIPPING!r}, found {lockup_default!r}")
+    p = params
+    b = Builder("powertrain")
+
+    # engine and converter pump
+    engine_effort = PEDAL * full_load_torque(W_E, p) - TAU_INT
+    b.add(Se(ENGINE_TORQUE, effort=engine_effort, signals=("pedal", "tau_int")), OneJunction(ENGINE_SHAFT),
+          I(ENGINE, inertia=p.engine_pump_inertia, state=W_E.name))
+    b.bond(ENGINE_TORQUE, ENGINE_SHAFT)
+    b.bond(ENGINE_SHAFT, ENGINE)
+    b.prefer_states(ENGINE)
+
+    # gearbox, numbers throughout; its input ring R3 is the turbine shaft
+    g = p.gearbox
+    ports = b.instance(seven_speed_component(g.h1, g.h2, g.h3, inertias=p.gearbox_inertias), GEARBOX)
+    turbine_shaft, gearbox_output = ports["input"], ports["output"]
+    b.add(I(TURBINE, inertia=p.turbine_inertia, state=W_T.name))
+    b.bond(turbine_shaft, TURBINE)
+
+    # lock-up clutch (a shift element, as in shift_elements.add_clutch, with its own default)
+    b.add(ZeroJunction(f"slip_{LOCKUP}"), shift_element(LOCKUP, default=lockup_default))
+    b.bond(ENGINE_SHAFT, f"slip_{LOCKUP}")
+    b.bond(f"slip_{LOCKUP}", turbine_shaft)
+    b.bond(f"slip_{LOCKUP}", LOCKUP)
+
+    # hydrodynamic converter: fluid torque on the slip w_e - w_t, stator reaction on w_t
+    slip = FLOW  # flow into converter_fluid: w_e - w_t
+    b.add(ZeroJunction("slip_converter"),
+          R(CONVERTER_FLUID, law=converter_pump_torque(W_E, W_E - slip, p)),
+          R(CONVERTER_STATOR, law=-_stator_torque(W_E, FLOW, p)))  # flow into it: w_t
+    b.bond(ENGINE_SHAFT, "slip_converter")
+    b.bond("slip_converter", turbine_shaft)
+    b.bond("slip_converter", CONVERTER_FLUID)
+    b.bond(turbine_shaft, CONVERTER_STATOR)
+
+    # final drive and compliant half shafts
+    b.add(TF(FINAL_DRIVE, ratio=sp.Float(1.0 / p.final_drive_ratio)), ZeroJunction(HALFSHAFT),
+          OneJunction(HALFSHAFT_TWIST), C(HALFSHAFT_SPRING, compliance=sp.Float(p.halfshaft_compliance),
+                                          state=THETA_HS.name))
+    b.bond(gearbox_output, f"{FINAL_DRIVE}.p1")
+    b.bond(f"{FINAL_DRIVE}.p2", HALFSHAFT)
+    b.bond(HALFSHAFT, HALFSHAFT_TWIST)
+    b.bond(HALFSHAFT_TWIST, HALFSHAFT_SPRING)
+    if p.halfshaft_damping > 0:
+        b.add(R(HALFSHAFT_DAMPER, resistance=sp.Float(p.halfshaft_damping)))
+        b.bond(HALFSHAFT_TWIST, HALFSHAFT_DAMPER)
+    b.prefer_states(HALFSHAFT_SPRING)
+
+    # wheels, tyre, vehicle and road load
+    b.add(OneJunction(WHEEL_HUB), I(WHEELS, inertia=p.wheel_inertia, state=W_W.name),
+          TF(TYRE, ratio=sp.Float(p.wheel_radius)), OneJunction(VEHICLE_BODY),
+          I(VEHICLE, inertia=p.vehicle_mass, state=V.name))
+    b.bond(HALFSHAFT, WHEEL_HUB)
+    b.bond(WHEEL_HUB, WHEELS)
+    b.bond(WHEEL_HUB, f"{TYRE}.p1")
+    b.bond(f"{TYRE}.p2", VEHICLE_BODY)
+    b.bond(VEHICLE_BODY, VEHICLE)
+    b.prefer_states(VEHICLE)
+    weight = p.vehicle_mass * p.gravity
+    road = [R(AERO_DRAG, law=sp.Float(0.5 * p.air_density * p.drag_area) * FLOW * sp.Abs(FLOW))]
+    if p.rolling_resistance > 0:
+        road.append(R(ROLLING_RESISTANCE,
+                      law=sp.Float(weight * p.rolling_resistance) * sp.tanh(FLOW / sp.Float(p.rolling_speed_epsilon))))
+    b.add(*road, Se(GRADE_FORCE, effort=-sp.Float(weight) * sp.sin(GRADE), signals=("grade",)))
+    for el in road:
+        b.bond(VEHICLE_BODY, el.name)
+    b.bond(GRADE_FORCE, VEHICLE_BODY)
+    return b.build()
+
+
+@lru_cache(maxsize=8)
+def _cached_powertrain(params: PowertrainParameters, lockup_default: str) -> BondGraph:
+    return powertrain(params, lockup_default=lockup_default)
+
+
+# --- modes -------------------------------------------------------------------------------------
+def powertrain_mode(locked: Iterable[str] = (), *, lockup: str = LOCKED) -> dict[str, str]:
+    """The mode locking the gearbox shift elements ``locked`` (e.g. ``{"Cl2", "Cl3"}``).
+
+    Every other shift element slips; ``lockup`` is the lock-up clutch's mode.
+
+    Raises
+    ------
+    ValueError
+        For a name that is not a shift element.
+    ModeError
+        For an unknown ``lockup`` mode.
+    """
+    if lockup not in (LOCKED, SLIPPING):
+        raise ModeError(f"the lock-up clutch is {LOCKED!r} or {SLIPPING!r}, found {lockup!r}")
+    mode = {f"{GEARBOX}.{name}": m for name, m in mode_for(locked).items()}
+    mode[LOCKUP] = lockup
+    return mode
+
+
+def gear_mode(gear: str, *, lockup: str = LOCKED) -> dict[str, str]:
+    """The mode of ``gear`` (``"1"`` .. ``"7"``, ``"R"``) of the shift table."""
+    if gear not in SHIFT_TABLE:
+        raise ValueError(f"unknown gear {gear!r}; gears are {list(SHIFT_TABLE)}")
+    return powertrain_mode(SHIFT_TABLE[gear], lockup=lockup)
+
+
+def shift_mode(from_gear: str, to_gear: str, *, lockup: str = LOCKED) -> dict[str, str]:
+    """The torque and inertia phases of a single-swap shift: only the staying element locked.
+
+    E.g. ``shift_mode("3", "4")`` locks Cl2 and lets Cl3 (offgoing) and Cl1 (oncoming) slip.
+    """
+    _, _, staying = shift_elements_of_shift(from_gear, to_gear)
+    return powertrain_mode(staying, lockup=lockup)
+
+
+def derive_powertrain(mode: dict[str, str] | None = None,
+                      params: PowertrainParameters = DEFAULT_POWERTRAIN, *,
+                      lockup_default: str = LOCKED) -> Model:
+    """Derive the powertrain in ``mode`` (cached per parameters and mode).
+
+    Raises
+    ------
+    DerivationError
+        If a symbol other than the inputs remains free: the laws of the engine and the
+        converter use the state ``w_e``, so a mode in which the engine is held rigidly
+        (derivative causality, e.g. a tie-up through the locked lock-up clutch) cannot be
+        represented.
+    """
+    model = _cached_powertrain(params, lockup_default).derive(mode)
+    if model.parameters:
+        raise DerivationError(
+            f"the powertrain in mode {dict(model.mode)} leaves {[str(s) for s in model.parameters]} free; the "
+            "engine and converter laws need w_e as a state (is the engine held by the locks?)"
+        )
+    return model

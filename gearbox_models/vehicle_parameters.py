@@ -1,0 +1,215 @@
+"""Physical parameters of the powertrain around the 7-speed gearbox, each with where it comes from.
+
+Values are marked **[S]** from a public source, **[E]** an engineering estimate for a
+mid-size passenger car with a ~2.0 l turbocharged gasoline engine, **[D]** derived or a
+numerical choice.  Everything is frozen and in SI units unless a field name says otherwise
+(``_rpm``, ``_kmh``); speeds inside the models are in rad/s and m/s.
+
+The torque-converter maps are those of a public vehicle-dynamics library's generic
+converter (Project Chrono, ``M113a_ShaftsPowertrain``: capacity factor ``K(SR)`` and torque
+ratio ``TR(SR)``).  There, the pump torque is :math:`T_p = (\\omega_p / K)^2` with
+:math:`\\omega_p` in **rad/s**, so ``K`` is in rad/s/sqrt(N m): ``K = 15`` is about
+143 rpm/sqrt(N m) in the convention of converter data sheets (stall at 350 N m near
+2700 rpm, a plausible figure; read as rpm/sqrt(N m) it would stall at 280 rpm).  The
+torque-ratio breakpoints are the library's (SR 0, 0.25, 0.5, 0.75, 1.0); placing the same
+values at SR 0, 0.5, 0.75, 0.9, 1.0 would give an efficiency ``TR * SR`` above one (1.125
+at SR 0.75), a converter that creates energy.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+from .parameters import DEFAULT_GEARBOX, GearboxParameters
+
+__all__ = [
+    "DEFAULT_POWERTRAIN",
+    "RPM",
+    "PowertrainParameterError",
+    "PowertrainParameters",
+    "kmh",
+    "rpm",
+]
+
+RPM = 2.0 * math.pi / 60.0
+"""One revolution per minute in rad/s."""
+
+
+def rpm(speed_rpm: float) -> float:
+    """``speed_rpm`` [rpm] in rad/s."""
+    return speed_rpm * RPM
+
+
+def kmh(speed_ms: float) -> float:
+    """``speed_ms`` [m/s] in km/h."""
+    return speed_ms * 3.6
+
+
+class PowertrainParameterError(ValueError):
+    """A powertrain parameter is out of its physical range (negative mass, unsorted map, ...)."""
+
+
+_POSITIVE = (
+    "engine_inertia",
+    "pump_inertia",
+    "turbine_inertia",
+    "final_drive_ratio",
+    "halfshaft_stiffness",
+    "wheel_inertia",
+    "wheel_radius",
+    "vehicle_mass",
+    "drag_coefficient",
+    "frontal_area",
+    "air_density",
+    "gravity",
+    "rolling_speed_epsilon",
+    "speed_ratio_guard",
+    "upshift_turbine_speed_rpm",
+)
+_NON_NEGATIVE = ("halfshaft_damping", "rolling_resistance", "upshift_turbine_torque")
+
+
+@dataclass(frozen=True)
+class PowertrainParameters:
+    """Engine, torque converter, driveline and vehicle data (SI units).
+
+    Attributes
+    ----------
+    engine_inertia, pump_inertia
+        Crankshaft with flywheel, and converter pump (impeller) [kg m^2]; they turn together
+        and are lumped into one inertia (:attr:`engine_pump_inertia`).
+    turbine_inertia
+        Converter turbine [kg m^2]; it turns with the gearbox input ring R3.
+    full_load_speeds_rpm, full_load_torques
+        Full-load engine torque curve: breakpoints [rpm] and torque [N m], interpolated
+        linearly, held constant outside the breakpoints.
+    converter_k_speed_ratios, converter_capacity_factors
+        Capacity factor ``K`` [rad/s/sqrt(N m)] over the speed ratio ``SR = w_t/w_p`` [-].
+    converter_tr_speed_ratios, converter_torque_ratios
+        Torque ratio ``TR = T_t/T_p`` [-] over the speed ratio [-].
+    speed_ratio_guard
+        ``SR = w_t / max(w_p, guard)`` [rad/s]: keeps the speed ratio finite at engine standstill.
+    gearbox
+        Ratios and member inertias of the gearbox.
+    final_drive_ratio
+        ``w_gearbox_output / w_wheel`` [-].
+    halfshaft_stiffness, halfshaft_damping
+        Both half shafts together, referred to the wheel speed: [N m/rad], [N m s/rad].
+    wheel_inertia
+        All wheels with brake discs and hubs [kg m^2].
+    wheel_radius
+        Dynamic rolling radius [m].
+    vehicle_mass
+        [kg].
+    drag_coefficient, frontal_area, air_density
+        Aerodynamic drag ``F = 0.5 rho Cd A v |v|``: [-], [m^2], [kg/m^3].
+    rolling_resistance, rolling_speed_epsilon
+        ``F = m g c_rr tanh(v/v_eps)`` [-], [m/s] (a smooth sign: full rolling resistance above a
+        few ``v_eps``, zero at standstill instead of a discontinuity).
+    gravity
+        [m/s^2].
+    upshift_from_gear, upshift_turbine_torque, upshift_turbine_speed_rpm
+        Reference operating point of the 3->4 upshift studies: gear, turbine torque [N m],
+        turbine speed [rpm] (about 55 km/h in 3rd with these ratios).
+    """
+
+    engine_inertia: float = 0.20  # [E] 2.0 l four-cylinder crankshaft and flywheel (0.15-0.25)
+    pump_inertia: float = 0.08  # [E] converter cover, pump and oil (lumped with the engine)
+    turbine_inertia: float = 0.05  # [E] turbine with damper, on the gearbox input shaft
+    full_load_speeds_rpm: tuple[float, ...] = (1000.0, 1500.0, 4500.0, 6000.0)  # [E]
+    full_load_torques: tuple[float, ...] = (200.0, 350.0, 350.0, 280.0)  # [E] ~2.0 l turbo gasoline
+    converter_k_speed_ratios: tuple[float, ...] = (0.0, 0.25, 0.50, 0.75, 0.90, 1.00)  # [S] Chrono generic
+    converter_capacity_factors: tuple[float, ...] = (15.0, 15.0, 15.0, 16.0, 18.0, 35.0)  # [S] rad/s/sqrt(N m)
+    converter_tr_speed_ratios: tuple[float, ...] = (0.0, 0.25, 0.50, 0.75, 1.00)  # [S] Chrono generic
+    converter_torque_ratios: tuple[float, ...] = (2.00, 1.80, 1.50, 1.15, 1.00)  # [S]
+    speed_ratio_guard: float = 1.0  # [D] rad/s, far below idle (~84 rad/s)
+    gearbox: GearboxParameters = field(default_factory=lambda: DEFAULT_GEARBOX)  # see parameters.py
+    final_drive_ratio: float = 3.2  # [E] typical for a 7-speed in a mid-size car
+    halfshaft_stiffness: float = 10.0e3  # [E] both shafts at the wheels -> shuffle 5-7 Hz
+    halfshaft_damping: float = 60.0  # [E] light structural damping (damping ratio ~0.1)
+    wheel_inertia: float = 4.0  # [E] four wheels with tyres, discs, hubs
+    wheel_radius: float = 0.32  # [E] 225/45 R17 dynamic radius
+    vehicle_mass: float = 1700.0  # [E] with driver
+    drag_coefficient: float = 0.29  # [E] mid-size saloon
+    frontal_area: float = 2.3  # [E] m^2
+    air_density: float = 1.2  # [S] ISA at about 20 degC
+    rolling_resistance: float = 0.012  # [E] passenger-car tyres on asphalt
+    rolling_speed_epsilon: float = 0.1  # [D] m/s, tanh smoothing of the sign at standstill
+    gravity: float = 9.81  # [S]
+    upshift_from_gear: str = "3"  # [E] the studied 3->4 power-on upshift
+    upshift_turbine_torque: float = 250.0  # [E] N m
+    upshift_turbine_speed_rpm: float = 2500.0  # [E] rpm (about 55 km/h in 3rd)
+
+    def __post_init__(self):
+        problems = []
+        for name in _POSITIVE:
+            v = getattr(self, name)
+            if not _is_number(v) or not v > 0:
+                problems.append(f"{name} must be a positive finite number, found {v!r}")
+        for name in _NON_NEGATIVE:
+            v = getattr(self, name)
+            if not _is_number(v) or v < 0:
+                problems.append(f"{name} must be a non-negative finite number, found {v!r}")
+        if not isinstance(self.gearbox, GearboxParameters):
+            problems.append(f"gearbox must be a GearboxParameters, found {type(self.gearbox).__name__}")
+        problems += _curve_problems("full-load curve", self.full_load_speeds_rpm, self.full_load_torques,
+                                    positive_x=True, positive_y=False)
+        problems += _curve_problems("converter capacity factor", self.converter_k_speed_ratios,
+                                    self.converter_capacity_factors, positive_x=False, positive_y=True)
+        problems += _curve_problems("converter torque ratio", self.converter_tr_speed_ratios,
+                                    self.converter_torque_ratios, positive_x=False, positive_y=True)
+        for what, xs in (("capacity factor", self.converter_k_speed_ratios),
+                         ("torque ratio", self.converter_tr_speed_ratios)):
+            if all(_is_number(x) for x in xs) and xs and (xs[0] > 0 or xs[-1] < 1):
+                problems.append(f"the converter {what} map must cover the speed ratios 0..1, found {xs[0]}..{xs[-1]}")
+        if problems:
+            raise PowertrainParameterError("invalid powertrain parameters: " + "; ".join(problems))
+
+    @property
+    def engine_pump_inertia(self) -> float:
+        """Engine and converter pump, lumped [kg m^2]."""
+        return self.engine_inertia + self.pump_inertia
+
+    @property
+    def drag_area(self) -> float:
+        """``Cd A`` [m^2]."""
+        return self.drag_coefficient * self.frontal_area
+
+    @property
+    def halfshaft_compliance(self) -> float:
+        """``1 / stiffness`` [rad/(N m)]."""
+        return 1.0 / self.halfshaft_stiffness
+
+    @property
+    def gearbox_inertias(self) -> dict[str, float]:
+        """Member -> inertia [kg m^2] for :func:`~gearbox_models.seven_speed.seven_speed_component`."""
+        g = self.gearbox
+        return {"R3": g.I_R3, "C3": g.I_C3, "C2": g.I_C2, "S2": g.I_S2, "S1": g.I_S1, "R2": g.I_R2}
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _curve_problems(what: str, xs, ys, *, positive_x: bool, positive_y: bool) -> list[str]:
+    xs, ys = tuple(xs), tuple(ys)
+    if len(xs) != len(ys):
+        return [f"{what}: {len(xs)} breakpoints but {len(ys)} values"]
+    if len(xs) < 2:
+        return [f"{what}: give at least two breakpoints, found {len(xs)}"]
+    if not all(_is_number(v) for v in (*xs, *ys)):
+        return [f"{what}: breakpoints and values must be finite numbers"]
+    problems = []
+    if any(b <= a for a, b in itertools.pairwise(xs)):
+        problems.append(f"{what}: breakpoints must be strictly increasing, found {xs}")
+    if positive_x and xs[0] <= 0:
+        problems.append(f"{what}: breakpoints must be positive, found {xs}")
+    if positive_y and min(ys) <= 0:
+        problems.append(f"{what}: values must be positive, found {ys}")
+    return problems
+
+
+DEFAULT_POWERTRAIN = PowertrainParameters()
+"""The default powertrain parameters."""
