@@ -170,7 +170,7 @@ class HybridSimulator:
         g = self.plant.graph
         for n in self.plant.storage:
             el = g.elements[n]
-            k = float(el.parameter.subs(self.plant.parameters))
+            k = self.plant.storage_parameter[n]
             if isinstance(el, I):
                 total += 0.5 * k * y[mode.output_index[f"f({n})"]] ** 2
             elif isinstance(el, C):
@@ -186,6 +186,7 @@ class HybridSimulator:
         controller: Callable[[Measurement], Command],
         initial_sigma: Mapping[str, float] | None = None,
         initial_capacity: Mapping[str, float] | None = None,
+        initial_inputs: Mapping[str, float] | None = None,
     ) -> SimulationOutput:
         """Simulate ``duration`` seconds.
 
@@ -202,6 +203,8 @@ class HybridSimulator:
             Slip direction of initially slipping elements (default from the initial slip).
         initial_capacity
             Capacity of each element at t = 0 [N m] (actuator state).
+        initial_inputs
+            External inputs before the first sample (what the first measurement sees).
         """
         n_steps = duration / self.dt
         if abs(n_steps - round(n_steps)) > 1e-9:
@@ -229,12 +232,15 @@ class HybridSimulator:
             given = (initial_sigma or {}).get(e)
             sigma[k] = float(given) if given is not None else (1.0 if slip >= 0 else -1.0)
         e0 = self._stored_energy(mode, y)
+        if initial_inputs:
+            u = self._vector(initial_inputs, p.external_inputs, "initial inputs")
         times, rows, switches = [], [], []
         names = None
         samples: dict[str, int] = {}
         t = 0.0
         for step in range(n_steps):
             y = mode.evaluate_outputs(x, u, cap, sigma)
+            sigma = self._open_directions(locked, sigma, cap, mode, y)
             meas = Measurement(t, self._signals(mode, y, cap), locked)
             cmd = controller(meas)
             u_new = self._vector(cmd.inputs, p.external_inputs, "external inputs")
@@ -249,7 +255,6 @@ class HybridSimulator:
             x, energy, mode, locked, sigma = self._sample(
                 t, x, energy, mode, locked, sigma, u_new, u_new, cap, cap_end, switches
             )
-            sigma = self._open_directions(mode, locked, sigma, x, u_new, cap_end)
             key = "+".join(sorted(locked)) or "none"
             samples[key] = samples.get(key, 0) + 1
             u, cap = u_new, cap_end
@@ -265,21 +270,18 @@ class HybridSimulator:
             np.array(times), signals, switches, energy_by, e0, self._stored_energy(mode, y), samples
         )
 
-    def _open_directions(self, mode, locked, sigma, x, u, cap):
-        """Open elements (zero capacity) take the direction of their slip at each sample end.
+    def _open_directions(self, locked, sigma, cap, mode, y):
+        """Open elements (zero capacity) take the direction of their slip at each sample start.
 
         Their slip may reverse without an event (no torque depends on it but drag terms); the
         direction is refreshed so that a drag law always opposes the slip.
         """
-        open_ = [k for k, e in enumerate(self.plant.elements) if e not in locked and cap[k] == 0]
-        if not open_:
-            return sigma
-        y = mode.evaluate_outputs(x, u, cap, sigma)
         sigma = sigma.copy()
-        for k in open_:
-            slip = y[mode.output_index[f"f({self.plant.elements[k]})"]]
-            if slip != 0:
-                sigma[k] = 1.0 if slip > 0 else -1.0
+        for k, e in enumerate(self.plant.elements):
+            if e not in locked and cap[k] == 0:
+                slip = y[mode.output_index[f"f({e})"]]
+                if slip != 0:
+                    sigma[k] = 1.0 if slip > 0 else -1.0
         return sigma
 
     def _signals(self, mode: ModePlant, y: np.ndarray, cap: np.ndarray) -> dict[str, float]:

@@ -131,6 +131,7 @@ class HybridPlant:
         self.one_ports = tuple(n for n, el in graph.elements.items() if isinstance(el, OnePort))
         self.storage = tuple(n for n, el in graph.elements.items() if isinstance(el, (I, C)))
         self.all_signals = _signals_in_order(graph)
+        self.storage_parameter = {n: _number(graph.elements[n].parameter, self.parameters, n) for n in self.storage}
         extra = [s for s in self.all_signals if s not in self.external_inputs and s not in self._torque_signals]
         if extra:
             raise ValueError(
@@ -162,6 +163,13 @@ class HybridPlant:
         if key not in self._modes:
             self._modes[key] = ModePlant(self, key)
         return self._modes[key]
+
+
+def _number(expr: sp.Expr, values: Mapping[str, float], element: str) -> float:
+    value = expr.subs({sp.Symbol(k): v for k, v in values.items()})
+    if not value.is_number:
+        raise ValueError(f"the parameter of {element!r} has no value: {value}; give it in parameters={{...}}")
+    return float(value)
 
 
 def _signals_in_order(graph: BondGraph) -> tuple[str, ...]:
@@ -229,6 +237,7 @@ class ModePlant:
         self.output_names = names
         self.output_index = index
         self.powers = ca.Function("powers", [x, u_ext, cap, sigma], [power])
+        self.derivative = ca.Function("xdot", [x, u_ext, cap, sigma], [xdot], ["x", "u", "cap", "sigma"], ["xdot"])
         self._integrator(x, u_ext, cap, sigma, xdot, power)
 
     def _assemble_inputs(self, u_ext: ca.SX, torques: Mapping[str, ca.SX]) -> ca.SX:
@@ -348,7 +357,7 @@ class ModePlant:
         for n in self.state_elements:
             el = self.plant.graph.elements[n]
             v = storage_values[n]
-            vals.append(v * float(el.parameter.subs(self.plant.parameters)) if isinstance(el, C) else v)
+            vals.append(v * self.plant.storage_parameter[n] if isinstance(el, C) else v)
         return np.array(vals, dtype=float)
 
 
