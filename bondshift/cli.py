@@ -43,7 +43,7 @@ def _main(
 
 @app.command()
 def demo() -> None:
-    """Run the main demo: derive and print the equations of an example bond graph.
+    """Run the main demo: derive the 7-speed gearbox and simulate a 3 -> 4 upshift.
 
     Example: ``bondshift demo``
     """

@@ -187,7 +187,7 @@ class ModePlant:
         self.plant = plant
         self.locked = locked
         self.slipping = tuple(e for e in plant.elements if e not in locked)
-        model = plant.graph.derive(plant.mode_dict(locked))
+        model = plant.graph.derive(plant.mode_dict(locked), simplify=False)  # for numbers, not for reading
         self.model = model
         specs = {}
         for n in plant.one_ports:
