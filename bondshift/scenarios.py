@@ -113,8 +113,7 @@ def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str
     mode = plant.mode(locked)
     p = scenario.params
     w_e = rpm(scenario.engine_speed_rpm)
-    sub = p.gearbox.substitutions()
-    ratio = float(analyse_gear(scenario.from_gear).ratio.subs(sub))
+    ratio = gear_numbers(scenario.from_gear, p)[0]
     v = w_e / (ratio * p.final_drive_ratio) * p.wheel_radius
     full = float(full_load_torque(sp.Float(w_e), p))
     pedal = scenario.engine_torque / full
@@ -157,14 +156,26 @@ def _pack(element: str) -> ClutchPack:
     return DEFAULT_CLUTCHES[element.removeprefix(GEARBOX_PREFIX)]
 
 
+@cache
+def gear_numbers(gear: str, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> tuple[float, dict[str, float]]:
+    """``(ratio, static torque per unit input of each engaged element)`` of a gear, as numbers.
+
+    Derived symbolically once per gear and parameter set (the set-up cost of a scenario).
+    """
+    sub = params.gearbox.substitutions()
+    a = analyse_gear(gear)
+    return float(a.ratio.subs(sub)), {k: float(v.subs(sub)) for k, v in a.static_torques.items()}
+
+
 def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSettings = DEFAULT_RAMP):
     """The open-loop ramp controller for the scenario's shift, levels from the derived gears."""
     off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
     p = scenario.params
-    sub = p.gearbox.substitutions()
-    old, new = analyse_gear(scenario.from_gear), analyse_gear(scenario.to_gear)
+    (ratio_old, static_old), (ratio_new, static_new) = gear_numbers(scenario.from_gear, p), gear_numbers(
+        scenario.to_gear, p
+    )
     w_e = rpm(scenario.engine_speed_rpm)
-    drop = w_e * (1 - float(new.ratio.subs(sub)) / float(old.ratio.subs(sub)))
+    drop = w_e * (1 - ratio_new / ratio_old)
     inertia = p.engine_pump_inertia + p.turbine_inertia + _input_side_inertia(p)
     limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in (off, on, *stay)}
     limits[LOCKUP] = LOCKUP_CAPACITY
@@ -172,8 +183,8 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
         oncoming=GEARBOX_PREFIX + on,
         offgoing=GEARBOX_PREFIX + off,
         staying=(*(GEARBOX_PREFIX + e for e in stay), LOCKUP),
-        oncoming_static=float(new.static_torques[on].subs(sub)),
-        offgoing_static=abs(float(old.static_torques[off].subs(sub))),
+        oncoming_static=static_new[on],
+        offgoing_static=abs(static_old[off]),
         input_inertia=inertia,
         input_torque=scenario.engine_torque,
         speed_drop=drop,

@@ -238,8 +238,9 @@ class HybridSimulator:
         names = None
         samples: dict[str, int] = {}
         t = 0.0
+        y_end = None
         for step in range(n_steps):
-            y = mode.evaluate_outputs(x, u, cap, sigma)
+            y = y_end if y_end is not None else mode.evaluate_outputs(x, u, cap, sigma)
             sigma = self._open_directions(locked, sigma, cap, mode, y)
             meas = Measurement(t, self._signals(mode, y, cap), locked)
             cmd = controller(meas)
@@ -252,7 +253,7 @@ class HybridSimulator:
                 names = [*meas.signals, *p.external_inputs, "mode"]
             times.append(t)
             rows.append([*meas.signals.values(), *u_new, len(locked)])
-            x, energy, mode, locked, sigma = self._sample(
+            x, energy, mode, locked, sigma, y_end = self._sample(
                 t, x, energy, mode, locked, sigma, u_new, u_new, cap, cap_end, switches
             )
             key = "+".join(sorted(locked)) or "none"
@@ -297,26 +298,23 @@ class HybridSimulator:
         while start < end - 1e-15:
             ua, ca_ = u0 + (u1 - u0) * start, c0 + (c1 - c0) * start
             h = (end - start) * self.dt
-            x1, e1 = mode.advance(x, energy, ua, u1, ca_, c1, sigma, h)
-            g1 = mode.evaluate_guards(x1, u1, c1, sigma)
+            x1, e1, g1, y1 = mode.advance(x, energy, ua, u1, ca_, c1, sigma, h)
             crossed = self._crossed(mode, locked, g1, c1)
             if not crossed:
-                return x1, e1, mode, locked, sigma
+                return x1, e1, mode, locked, sigma, (y1 if guard_count == 0 else None)
             # locate the first crossing by bisection in [start, end]
             lo, hi = 0.0, 1.0
             while (hi - lo) * h > self.event_tolerance:
                 mid = 0.5 * (lo + hi)
                 um, cm = ua + (u1 - ua) * mid, ca_ + (c1 - ca_) * mid
-                xm, _ = mode.advance(x, energy, ua, um, ca_, cm, sigma, mid * h)
-                gm = mode.evaluate_guards(xm, um, cm, sigma)
+                _, _, gm, _ = mode.advance(x, energy, ua, um, ca_, cm, sigma, mid * h)
                 if self._crossed(mode, locked, gm, cm):
                     hi = mid
                 else:
                     lo = mid
             frac = hi
             ue, ce = ua + (u1 - ua) * frac, ca_ + (c1 - ca_) * frac
-            x, energy = mode.advance(x, energy, ua, ue, ca_, ce, sigma, frac * h)
-            ge = mode.evaluate_guards(x, ue, ce, sigma)
+            x, energy, ge, _ = mode.advance(x, energy, ua, ue, ca_, ce, sigma, frac * h)
             te = t0 + (start + frac * (end - start)) * self.dt
             mode, locked, sigma, x = self._switch(te, mode, locked, sigma, x, ue, ce, ge, switches)
             start = start + frac * (end - start)
@@ -326,7 +324,7 @@ class HybridSimulator:
                     f"more than 50 mode switches within the sample at t = {t0:.4f} s (chattering); "
                     "check the friction capacities and the static/dynamic friction ratio"
                 )
-        return x, energy, mode, locked, sigma
+        return x, energy, mode, locked, sigma, None
 
     def _crossed(self, mode: ModePlant, locked, g: np.ndarray, cap: np.ndarray) -> list[int]:
         out = []

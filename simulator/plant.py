@@ -284,7 +284,12 @@ class ModePlant:
             acc = self._dp_step.mapaccum("acc", n, [0], [0])
             z0, pp = ca.MX.sym("z0", z.numel()), ca.MX.sym("par", par.numel())
             zs, errs = acc(z0, pp, 1.0 / n)
-            self._steppers[n] = ca.Function(f"{tag}_steps{n}", [z0, pp], [zs[:, -1], ca.mmax(errs)])
+            zf = zs[:, -1]
+            u_end, c_end = pp[ne : 2 * ne], pp[2 * ne + nc : 2 * ne + 2 * nc]
+            end = (zf[: self.n_x], u_end, c_end, pp[2 * ne + 2 * nc : 2 * ne + 3 * nc])
+            self._steppers[n] = ca.Function(
+                f"{tag}_steps{n}", [z0, pp], [zf, ca.mmax(errs), self.guards(*end), self.outputs(*end)]
+            )
         self.n_energy = n_e
         self.compiled = False
         if self.plant.compile:
@@ -313,33 +318,40 @@ class ModePlant:
     def advance(self, x, energy, u0, u1, c0, c1, sigma, h):
         """Integrate over ``h`` seconds; inputs interpolated from ``(u0, c0)`` to ``(u1, c1)``.
 
+        Returns
+        -------
+        x, energy, guards, outputs
+            End state and energy accumulators, and the guards and outputs at the end (with
+            ``u1``, ``c1``), all from one call of the generated function.
+
         Raises
         ------
         RuntimeError
-            If the error estimate stays above tolerance with 1024 steps.
+            If the error estimate stays above tolerance with 1024 steps per call.
         """
         z0 = np.concatenate([x, energy, [0.0]])
         pvec = np.concatenate([u0, u1, c0, c1, sigma, [h]])
         n = self._last_steps
         while True:
-            zf, err = self._steppers[n](z0, pvec)
-            if float(err) <= 1.0 or n >= _STEP_COUNTS[-1]:
+            zf, err, g, y = self._steppers[n](z0, pvec)
+            err = float(err)
+            if err <= 1.0 or n >= _STEP_COUNTS[-1]:
                 break
             n *= 2
         # start the next call from the step count that sufficed, trying fewer now and then
-        self._last_steps = max(self.plant.min_steps, n // 2) if float(err) < 0.05 else n
-        if float(err) > 1.0:
-            raise RuntimeError(f"plant integration did not meet its tolerance over {h} s (error {float(err):.3g})")
-        zf = np.asarray(zf).ravel()
-        return zf[: self.n_x], zf[self.n_x : self.n_x + self.n_energy]
+        self._last_steps = max(self.plant.min_steps, n // 2) if err < 0.05 else n
+        if err > 1.0:
+            raise RuntimeError(f"plant integration did not meet its tolerance over {h} s (error {err:.3g})")
+        zf = zf.full().ravel()
+        return zf[: self.n_x], zf[self.n_x : self.n_x + self.n_energy], g.full().ravel(), y.full().ravel()
 
     def evaluate_guards(self, x, u, cap, sigma) -> np.ndarray:
         """Guard values (see the module docstring) at one point."""
-        return np.asarray(self.guards(x, u, cap, sigma)).ravel()
+        return self.guards(x, u, cap, sigma).full().ravel()
 
     def evaluate_outputs(self, x, u, cap, sigma) -> np.ndarray:
         """Every element effort and flow at one point, in :attr:`output_names` order."""
-        return np.asarray(self.outputs(x, u, cap, sigma)).ravel()
+        return self.outputs(x, u, cap, sigma).full().ravel()
 
     def flows_of(self, x, u, cap, sigma) -> dict[str, float]:
         """Flow of every storage element (I) and effort of every C, for state mapping."""
