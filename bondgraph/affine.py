@@ -66,7 +66,7 @@ class Unknowns:
         lin: dict[sp.Symbol, list[sp.Expr]] = {}
         for c, a in terms:
             if a.const != 0:
-                consts.append(c * a.const if c != 1 else a.const)
+                consts.append(_scale(c, a.const))
             for k, v in a.lin.items():
                 lin.setdefault(k, []).append(c * v if c != 1 else v)
         out = {k: sp.Add(*v) for k, v in lin.items()}
@@ -110,3 +110,19 @@ class Unknowns:
                 del lin[k]
         const = form.const + c * definition.const if definition.const != 0 else form.const
         return Affine(const, lin)
+
+
+_FLAT_LIMIT = 8
+
+
+def _scale(c: sp.Expr, e: sp.Expr) -> sp.Expr:
+    """``c * e``, keeping a long product nested instead of re-flattening it.
+
+    Along a chain of transformers each flow is the previous one times a ratio; flattening
+    the product at every step costs the square of the chain length.
+    """
+    if c == 1:
+        return e
+    if e.is_Mul and not c.is_Number and (len(e.args) >= _FLAT_LIMIT or any(a.is_Mul for a in e.args)):
+        return sp.Mul(c, e, evaluate=False)  # already long, or already nested: keep nesting
+    return c * e

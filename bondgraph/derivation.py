@@ -30,6 +30,7 @@ from .model import Model
 __all__ = ["derive"]
 
 _SIMPLIFY_AUTO_BONDS = 80
+_DENSE_LIMIT = 64  # above this many states the mass matrix is stored sparse
 
 
 def derive(
@@ -297,7 +298,7 @@ class _Evaluator:
         n = len(slots)
         xdots = [s.derivative for s in slots]
         col = {d: j for j, d in enumerate(xdots)}
-        mass = sp.zeros(n, n)
+        mass = sp.zeros(n, n) if n <= _DENSE_LIMIT else sp.SparseMatrix(n, n, {})
         forcing = sp.zeros(n, 1)
         for i, s in enumerate(slots):
             form = self.unknowns.eliminate_all(self.unknowns.combine([(s.sign, self._val(s.integrates))]))
@@ -312,7 +313,8 @@ class _Evaluator:
             mass = sp.ImmutableMatrix(mass.applyfunc(lambda e: _tidy(e, storage_params)))
             forcing = sp.ImmutableMatrix(forcing.applyfunc(lambda e: _tidy(e, signals)))
         else:
-            mass, forcing = sp.ImmutableMatrix(mass), sp.ImmutableMatrix(forcing)
+            mass = sp.ImmutableMatrix(mass) if n <= _DENSE_LIMIT else sp.ImmutableSparseMatrix(mass)
+            forcing = sp.ImmutableMatrix(forcing)
         tidy = (lambda e: _tidy(e, signals)) if simplify else (lambda e: e)
         keys = [(kind, b.name) for b in self.cg.graph.bonds for kind in ("e", "f")]
         outputs = LazyOutputs(keys, self._output_expression, tidy)
