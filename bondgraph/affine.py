@@ -123,6 +123,6 @@ def _scale(c: sp.Expr, e: sp.Expr) -> sp.Expr:
     """
     if c == 1:
         return e
-    if e.is_Mul and not c.is_Number and (len(e.args) >= _FLAT_LIMIT or any(a.is_Mul for a in e.args)):
+    if e.is_Mul and not getattr(c, "is_Number", True) and (len(e.args) >= _FLAT_LIMIT or any(a.is_Mul for a in e.args)):
         return sp.Mul(c, e, evaluate=False)  # already long, or already nested: keep nesting
     return c * e
