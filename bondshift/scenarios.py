@@ -202,6 +202,38 @@ def _input_side_inertia(p: PowertrainParameters) -> float:
     return g.I_R3 + g.I_C3 * k3**2
 
 
+ENERGY_GROUPS = {
+    "engine_work_J": ("engine_torque",),
+    "converter_loss_J": ("converter_fluid", "converter_stator"),
+    "road_load_J": ("rolling_resistance", "aero_drag", "grade_force"),
+    "halfshaft_damping_J": ("halfshaft_damper",),
+}
+"""Energy categories: element names whose integrated input power make up each [J]."""
+
+
+def energy_report(raw: SimulationOutput, plant: HybridPlant) -> dict[str, float]:
+    """Energy bookkeeping of a run [J]: where the engine's work went, and the residual.
+
+    ``engine_work_J`` is delivered (positive); the others are absorbed; ``clutch_heat_J``
+    is per shift element; ``stored_change_J`` is the change of kinetic and spring energy;
+    ``residual_J`` = engine work - everything absorbed - stored change (zero up to the
+    integration tolerance).
+    """
+    e = {k[2:-1]: v for k, v in raw.energy.items()}
+    out = {"engine_work_J": -sum(e[n] for n in ENERGY_GROUPS["engine_work_J"])}
+    for group, names in ENERGY_GROUPS.items():
+        if group != "engine_work_J":
+            out[group] = sum(e.get(n, 0.0) for n in names)
+    out["clutch_heat_J"] = {n.removeprefix(GEARBOX_PREFIX): e[n] for n in plant.elements}
+    out["stored_change_J"] = raw.energy_final_stored - raw.energy_initial_stored
+    absorbed = sum(v for k, v in e.items() if k not in plant.storage) + out["engine_work_J"]
+    accounted = sum(v for g, v in out.items() if g not in ("engine_work_J", "clutch_heat_J", "stored_change_J"))
+    accounted += sum(out["clutch_heat_J"].values())
+    out["other_J"] = absorbed - accounted  # every remaining one-port (e.g. grounded members: zero)
+    out["residual_J"] = out["engine_work_J"] - accounted - out["other_J"] - out["stored_change_J"]
+    return out
+
+
 @dataclass(frozen=True)
 class ShiftRun:
     """A simulated shift: tidy results, metrics and the raw output."""

@@ -39,6 +39,16 @@ def test_energy_balance_closes_over_the_shift(run):
     assert abs(delta + non_storage) / engine_work < 1e-6
 
 
+def test_energy_report_by_category(run):
+    from bondshift.scenarios import energy_report
+
+    rep = energy_report(run.raw, build_plant())
+    assert rep["engine_work_J"] > 0 and rep["road_load_J"] > 0 and rep["converter_loss_J"] == pytest.approx(0, abs=1e-6)
+    assert rep["clutch_heat_J"]["Cl1"] > 0
+    assert abs(rep["residual_J"]) / rep["engine_work_J"] < 1e-6
+    assert abs(rep["other_J"]) < 1e-6 * rep["engine_work_J"]
+
+
 def _is_non_storage(key):
     plant = build_plant()
     name = key[2:-1]
