@@ -19,7 +19,7 @@ import sympy as sp
 
 from .causality import DERIVATIVE, RESISTANCE, CausalGraph
 from .elements import EFFORT, FLOW, GY, TF, C, I, OneJunction, R, Se, Sf, ZeroJunction
-from .errors import DerivationError
+from .errors import AlgebraicLoopError, DerivationError
 from .graph import Bond
 
 __all__ = ["LocalEquation", "LocalSystem", "Var", "local_equations"]
@@ -154,7 +154,41 @@ def local_equations(cg: CausalGraph, states: str) -> LocalSystem:
         elif isinstance(el, (ZeroJunction, OneJunction)):
             _junction(cg, el, bonds, put, sysm.alias)
     sysm.signals = list(seen_signals)
+    _check_alias_cycles(cg, sysm.alias)
     return sysm
+
+
+def _check_alias_cycles(cg: CausalGraph, alias: dict[Var, Var]) -> None:
+    """Raise if junction identities form a ring that no element feeds (``root`` would not end).
+
+    Two 0-junctions joined by two parallel bonds, or a ring of 0-junctions, each take their
+    common effort from the next one: no element imposes it, and the flow circulating around
+    the ring is undetermined (the dual holds for 1-junctions).  Such a structure is singular.
+    """
+    done: set[Var] = set()
+    for start in alias:
+        path: dict[Var, None] = {}
+        var = start
+        while var in alias and var not in done:
+            if var in path:
+                ring = list(path)[list(path).index(var):]
+                bonds = sorted({b for _, b in ring})
+                junctions = sorted({
+                    end.element
+                    for b in bonds
+                    for end in (cg.graph.bond(b).tail, cg.graph.bond(b).head)
+                    if isinstance(cg.graph.elements[end.element], (ZeroJunction, OneJunction))
+                })
+                what = "effort" if var[0] == "e" else "flow"
+                raise AlgebraicLoopError(
+                    f"singular junction structure: the bonds {bonds} join the junctions {junctions} in a ring "
+                    f"(parallel bonds or a loop of junctions) that passes their common {what} around, so no element "
+                    f"imposes it and the {'flow' if what == 'effort' else 'effort'} around the ring is undetermined; "
+                    "merge the junctions or remove one of the bonds"
+                )
+            path[var] = None
+            var = alias[var]
+        done.update(path)
 
 
 def _missing_law(el: R, causality: str) -> DerivationError:
