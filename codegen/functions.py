@@ -251,9 +251,7 @@ class ModeFunctions:
             For a nonlinear model or output map.
         """
         self._require_linear("continuous (A, B, C, D)")
-        res = self.state_space(*self._args(p))
-        if not isinstance(res, (list, tuple)):
-            res = [res]
+        res = self.state_space.call(list(self._args(p)))  # a list even when p is empty
         return tuple(np.array(ca.DM(m).full(), dtype=float) for m in res)
 
     def discrete(self, dt: float, p=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
