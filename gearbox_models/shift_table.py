@@ -87,7 +87,7 @@ def shift_elements_of_shift(from_gear: str, to_gear: str) -> tuple[str, str, fro
     Raises
     ------
     ValueError
-        When the shift is not a single swap of one element (e.g. 1 -> 4), or a gear is unknown.
+        When the shift is not a single swap of one element (e.g. 1 -> 5), or a gear is unknown.
     """
     for g in (from_gear, to_gear):
         if g not in SHIFT_TABLE:
