@@ -43,13 +43,89 @@ def _main(
 
 @app.command()
 def demo() -> None:
-    """Run the main demo: derive the 7-speed gearbox and simulate a 3 -> 4 upshift.
+    """Run the main demo: derive the gearbox, compare shift controllers on a 3 -> 4 upshift.
+
+    Writes shift diagrams (PNG, SVG) and metrics (CSV, JSON) to ./bondshift-out/.
 
     Example: ``bondshift demo``
     """
     from .demo import run_demo
 
     run_demo()
+
+
+def _scenario(from_gear: str, to_gear: str, speed_rpm: float, torque: float, friction: str, dt: float,
+              duration: float):
+    from .scenarios import ShiftScenario
+
+    return ShiftScenario(from_gear=from_gear, to_gear=to_gear, engine_speed_rpm=speed_rpm, engine_torque=torque,
+                         friction=friction, dt=dt, duration=duration)
+
+
+_FROM = typer.Option("--from", help="Gear before the shift.")
+_TO = typer.Option("--to", help="Gear after the shift.")
+_SPEED = typer.Option("--speed", help="Engine speed before the shift [rpm].")
+_TORQUE = typer.Option("--torque", help="Engine torque before the shift [N m].")
+_FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, stribeck, karnopp.")
+_DT = typer.Option("--dt", help="Controller sample time [s].")
+_DURATION = typer.Option("--duration", help="Simulated time [s].")
+_OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics.")
+_JSON = typer.Option("--json", help="Print the metrics as JSON.")
+
+
+@app.command()
+def simulate(
+    controller: Annotated[str, typer.Option("--controller", "-c", help="ramp, pid, mpc or mimo_mpc.")] = "pid",
+    from_gear: Annotated[str, _FROM] = "3",
+    to_gear: Annotated[str, _TO] = "4",
+    speed: Annotated[float, _SPEED] = 2500.0,
+    torque: Annotated[float, _TORQUE] = 250.0,
+    friction: Annotated[str, _FRICTION] = "coulomb",
+    dt: Annotated[float, _DT] = 0.01,
+    duration: Annotated[float, _DURATION] = 3.0,
+    out: Annotated[str, _OUT] = "bondshift-out",
+    as_json: Annotated[bool, _JSON] = False,
+) -> None:
+    """Simulate one power-on upshift with one controller and write its diagram and metrics.
+
+    Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``
+    """
+    _run_comparison([controller], _scenario(from_gear, to_gear, speed, torque, friction, dt, duration), out, as_json)
+
+
+@app.command()
+def compare(
+    controllers: Annotated[str, typer.Option("--controllers", help="Comma-separated controller names.")] = "ramp,pid",
+    from_gear: Annotated[str, _FROM] = "3",
+    to_gear: Annotated[str, _TO] = "4",
+    speed: Annotated[float, _SPEED] = 2500.0,
+    torque: Annotated[float, _TORQUE] = 250.0,
+    friction: Annotated[str, _FRICTION] = "coulomb",
+    dt: Annotated[float, _DT] = 0.01,
+    duration: Annotated[float, _DURATION] = 3.0,
+    out: Annotated[str, _OUT] = "bondshift-out",
+    as_json: Annotated[bool, _JSON] = False,
+) -> None:
+    """Compare controllers on one shift: a metrics table, diagrams and an overlay.
+
+    Example: ``bondshift compare --controllers ramp,pid --speed 3000``
+    """
+    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    _run_comparison(names, _scenario(from_gear, to_gear, speed, torque, friction, dt, duration), out, as_json)
+
+
+def _run_comparison(names, scenario, out, as_json) -> None:
+    import json
+
+    from .compare import compare as run_compare
+
+    progress = None if as_json else (lambda n: typer.echo(f"simulating {n} ..."))
+    result = run_compare(scenario, names, out, progress=progress)
+    if as_json:
+        typer.echo(json.dumps({n: r.metrics for n, r in result.runs.items()}, indent=2, default=float))
+        return
+    typer.echo(result.table())
+    typer.echo(f"wrote {len(result.files)} files to {out}/")
 
 
 @app.command()

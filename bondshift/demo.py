@@ -1,37 +1,49 @@
-"""The main demo: derive the 7-speed gearbox, then simulate the thesis' 3 -> 4 power-on upshift.
+"""The main demo: derive the 7-speed gearbox, then compare shift controllers on the 3 -> 4 upshift.
 
-For now the shift runs with the open-loop ramp baseline; the PID and MPC controllers join
-it as they land.
+Writes the shift diagrams (PNG, SVG) and the metrics (CSV, JSON) to ``./bondshift-out/``.
+The MPC controllers join the comparison when :mod:`controllers.shift_control` is present.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import typer
 
+DEMO_CONTROLLERS = ("ramp", "pid", "mpc", "mimo_mpc")
 
-def run_demo() -> None:
-    """Derive the gearbox (matrices and ratios), then simulate and rate a 3 -> 4 upshift."""
-    from gearbox_models.report import seven_speed_report
+
+def available_controllers() -> list[str]:
+    """The demo's controllers that exist in this installation."""
+    try:
+        import controllers.shift_control  # noqa: F401
+    except ImportError:
+        return ["ramp", "pid"]
+    return list(DEMO_CONTROLLERS)
+
+
+def run_demo(out_dir: str = "bondshift-out") -> None:
+    """Derive the gearbox (summary), simulate the 3 -> 4 power-on upshift per controller, write files."""
+    from gearbox_models.report import seven_speed_summary
 
     t0 = time.perf_counter()
-    typer.echo(seven_speed_report())
-    typer.echo(f"(derived in {time.perf_counter() - t0:.1f} s)\n")
+    s = seven_speed_summary()
+    n_derivative = sum(c == "derivative" for c in s["causality"].values())
+    typer.echo(f"7-speed gearbox derived from its bond graph in {time.perf_counter() - t0:.1f} s: "
+               f"states {s['states']}, {n_derivative} inertias in derivative causality")
+    typer.echo("  gear ratios: " + ", ".join(f"{g['gear']}: {g['ratio']:.3f}" for g in s["gears"]))
+    typer.echo("  (`bondshift derive seven-speed` prints A, B, U and the comparison with the thesis)\n")
 
-    from .scenarios import ShiftScenario, run_shift
+    from .compare import compare
+    from .scenarios import ShiftScenario
 
-    typer.echo("Simulating the 3 -> 4 power-on upshift (250 N m at 2500 rpm, ramps, hydraulic actuators) ...")
+    names = available_controllers()
+    typer.echo(f"3 -> 4 power-on upshift, 250 N m at 2500 rpm (55 km/h), controllers: {', '.join(names)}")
     t0 = time.perf_counter()
-    run = run_shift(ShiftScenario())
-    typer.echo(f"done in {time.perf_counter() - t0:.1f} s (simulation loop {run.wall_time_s * 1e3:.0f} ms, "
-               "first run includes compiling the mode functions to C)")
-    for s in run.raw.mode_switches:
-        typer.echo(f"  t = {s.time:.4f} s  {s.element}: {s.old} -> {s.new} ({s.reason})")
-    typer.echo("metrics (ramp baseline):")
-    for k, v in run.metrics.items():
-        if isinstance(v, dict):
-            v = ", ".join(f"{a} {b:.0f}" for a, b in v.items() if b)
-        elif isinstance(v, float):
-            v = f"{v:.3g}"
-        typer.echo(f"  {k:28s} {v}")
+    result = compare(ShiftScenario(), names, out_dir, progress=lambda n: typer.echo(f"  simulating {n} ..."))
+    typer.echo(f"done in {time.perf_counter() - t0:.1f} s (a fresh checkout first compiles the mode functions to C)\n")
+    typer.echo(result.table())
+    typer.echo(f"\nwrote to {Path(out_dir).resolve()}:")
+    for f in result.files:
+        typer.echo(f"  {f.name}")
