@@ -177,6 +177,16 @@ def draw(
     typer.echo(f"wrote {path}")
 
 
+def _mount_sweeps() -> None:
+    from .sweep_cli import sweep_app, sweep_command
+
+    app.command("sweep")(sweep_command)
+    app.add_typer(sweep_app, name="sweeps")
+
+
+_mount_sweeps()
+
+
 @app.command("models")
 def list_models() -> None:
     """List the models that `derive` knows."""

@@ -1,0 +1,1083 @@
+"""Scenario sweeps: a declared design of shift scenarios and controller settings, run in parallel.
+
+A sweep is declared in a TOML or YAML file (:func:`load_spec`; no code is evaluated from
+the file) and expanded into runs (:meth:`SweepSpec.runs`), each with a deterministic id (a
+hash of its inputs).  :func:`run_sweep` simulates them serially or on Dask (a
+``distributed.LocalCluster`` with one single-threaded worker process per core by default,
+or an existing cluster by its scheduler address) and streams one Parquet file per finished
+batch into a dataset folder, written atomically (temporary file + rename): an interrupted
+sweep loses nothing already finished, and ``resume=True`` skips the ids already there.
+
+Workers build the plant (derived modes, compiled C functions) once per process, through
+the per-process cache of :func:`bondshift.scenarios.build_plant`; :func:`warm_up` does it
+on every worker before the timed runs.  A run that raises is recorded with
+``status = "error"`` and its message; the sweep goes on.
+
+Analysis: :func:`load_results`, :func:`pareto_front` / :func:`plot_pareto` (jerk vs clutch
+energy vs shift time by default), :func:`write_calibration` (best controller settings per
+shift type by a weighted, normalised objective) and :func:`load_calibration`, whose
+:meth:`Calibration.controller` makes the calibrated controller for a scenario.
+
+Spec (TOML)::
+
+    name = "upshift-ramps"
+    design = "grid"              # "grid" or "lhs" (Latin hypercube over the ranges)
+    samples = 8                  # lhs only: points of the hypercube
+    seed = 0                     # lhs only
+    metrics = ["peak_jerk_mps3", "clutch_energy_J", "shift_time_s"]
+    objectives = ["peak_jerk_mps3", "clutch_energy_J", "shift_time_s"]   # all minimised
+    weights = { peak_jerk_mps3 = 1.0, clutch_energy_J = 1.0, shift_time_s = 1.0 }
+
+    [parameters]
+    shift = ["3-4", "2-3"]                      # a list: a grid axis
+    engine_speed_rpm = 2500                     # a scalar: fixed
+    engine_torque = { low = 150, high = 300, n = 3 }   # a range (grid: n points; lhs: sampled)
+    duration = 1.0
+    controller = ["ramp", "pid"]
+    [parameters.ramp]                           # RampSettings fields (used when controller = ramp)
+    t_speed = [0.3, 0.5]
+    [parameters.pid]                            # PIDGains kp, ki, kd and PIDShiftSettings fields
+    kp = { low = 10, high = 60, log = true, n = 2 }
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import socket
+import time
+import tomllib
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from itertools import product
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "CONTROLLER_PARAMETERS",
+    "DEFAULT_OBJECTIVES",
+    "METRICS",
+    "SCENARIO_PARAMETERS",
+    "Calibration",
+    "SweepError",
+    "SweepSpec",
+    "SweepSummary",
+    "build_controller",
+    "load_calibration",
+    "load_results",
+    "load_spec",
+    "pareto_front",
+    "plot_pareto",
+    "run_batch",
+    "run_one",
+    "run_sweep",
+    "warm_up",
+    "write_calibration",
+]
+
+
+class SweepError(ValueError):
+    """A sweep spec, a results folder or a calibration file that cannot be used (one readable line)."""
+
+
+# ----------------------------------------------------------------------------- vocabulary
+SCENARIO_PARAMETERS: dict[str, type] = {
+    "shift": str,  # "3-4" (or "3->4"): sets from_gear and to_gear together
+    "from_gear": str,
+    "to_gear": str,
+    "engine_speed_rpm": float,
+    "engine_torque": float,
+    "grade": float,
+    "duration": float,
+    "dt": float,
+    "friction": str,
+    "hydraulic": bool,
+}
+"""Scenario parameters of a spec and their types (``ShiftScenario`` fields, plus ``shift``)."""
+
+SCENARIO_DEFAULTS: dict[str, Any] = {
+    "from_gear": "3", "to_gear": "4", "engine_speed_rpm": 2500.0, "engine_torque": 250.0, "grade": 0.0,
+    "duration": 3.0, "dt": 0.01, "friction": "coulomb", "hydraulic": True,
+}
+"""Values of the scenario fields a spec leaves out (the :class:`ShiftScenario` defaults)."""
+
+
+def _controller_parameters() -> dict[str, tuple[str, ...]]:
+    from controllers.pid import PIDShiftSettings
+    from controllers.ramps import RampSettings
+
+    return {
+        "ramp": tuple(f.name for f in fields(RampSettings)),
+        "pid": ("kp", "ki", "kd", *(f.name for f in fields(PIDShiftSettings))),
+    }
+
+
+CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = _controller_parameters()
+"""Controller name -> settings a spec may set as ``<controller>.<name>`` (all numbers)."""
+
+METRICS: tuple[str, ...] = (
+    "torque_phase_s", "speed_phase_s", "shift_time_s", "peak_jerk_mps3", "rms_jerk_mps3", "vdv_mps175",
+    "clutch_energy_J", "clutch_energy_by_element_J", "output_torque_dip_pct", "constraint_violations",
+    "solver_failures", "peak_clutch_power_W", "jerk_filter", "step_time_median_us", "step_time_p99_us",
+)
+"""Metrics a spec may collect (keys of ``ShiftRun.metrics`` and the controllers' step timings)."""
+
+DEFAULT_METRICS = ("shift_time_s", "peak_jerk_mps3", "rms_jerk_mps3", "clutch_energy_J", "output_torque_dip_pct")
+DEFAULT_OBJECTIVES = ("peak_jerk_mps3", "clutch_energy_J", "shift_time_s")
+"""Jerk vs clutch energy vs shift time: what the Pareto front and the calibration trade off."""
+
+TOP_KEYS = ("name", "design", "samples", "seed", "metrics", "objectives", "weights", "parameters", "batch_size")
+RANGE_KEYS = ("low", "high", "n", "log")
+DESIGNS = ("grid", "lhs")
+INPUT_COLUMNS = ("run_id", "status", "error", "wall_time_s", "sim_time_s", "worker")
+"""Bookkeeping columns of every result row (besides the inputs and the metrics)."""
+
+
+def _allowed(keys: Iterable[str]) -> str:
+    return ", ".join(keys)
+
+
+def _parameter_names() -> list[str]:
+    names = [*SCENARIO_PARAMETERS, "controller"]
+    for c, ps in CONTROLLER_PARAMETERS.items():
+        names += [f"{c}.{p}" for p in ps]
+    return names
+
+
+# ----------------------------------------------------------------------------- the spec
+@dataclass(frozen=True)
+class Axis:
+    """One parameter of the design: fixed (one value), a list (grid axis) or a range."""
+
+    name: str
+    values: tuple | None = None  # fixed or list
+    low: float | None = None
+    high: float | None = None
+    n: int | None = None
+    log: bool = False
+
+    @property
+    def is_range(self) -> bool:
+        return self.values is None
+
+    def grid(self) -> tuple:
+        if not self.is_range:
+            return self.values
+        if self.log:
+            return tuple(float(v) for v in np.geomspace(self.low, self.high, self.n))
+        return tuple(float(v) for v in np.linspace(self.low, self.high, self.n))
+
+    def scale(self, u: np.ndarray) -> np.ndarray:
+        if self.log:
+            return np.exp(np.log(self.low) + u * (np.log(self.high) - np.log(self.low)))
+        return self.low + u * (self.high - self.low)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: design, parameter axes, metrics and objectives (see the module docstring)."""
+
+    name: str = "sweep"
+    design: str = "grid"
+    axes: tuple[Axis, ...] = ()
+    metrics: tuple[str, ...] = DEFAULT_METRICS
+    objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
+    weights: Mapping[str, float] = field(default_factory=dict)
+    samples: int | None = None
+    seed: int = 0
+    batch_size: int | None = None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "spec") -> SweepSpec:
+        """Validate a spec read from TOML/YAML; errors name the wrong key and list the allowed ones."""
+        if not isinstance(data, Mapping):
+            raise SweepError(f"{where}: a spec is a table of keys ({_allowed(TOP_KEYS)}), found {type(data).__name__}")
+        for k in data:
+            if k not in TOP_KEYS:
+                raise SweepError(f"{where}: unknown key {k!r}; allowed: {_allowed(TOP_KEYS)}")
+        name = data.get("name", "sweep")
+        if not isinstance(name, str) or not name:
+            raise SweepError(f"{where}: name must be a non-empty string, found {name!r}")
+        design = data.get("design", "grid")
+        if design not in DESIGNS:
+            raise SweepError(f"{where}: design {design!r} is not known; allowed: {_allowed(DESIGNS)}")
+        samples = data.get("samples")
+        if design == "lhs":
+            if not _is_int(samples) or samples < 1:
+                raise SweepError(f"{where}: samples must be a positive integer for design 'lhs', found {samples!r}")
+        elif samples is not None:
+            raise SweepError(f"{where}: samples is for design 'lhs'; a grid takes n in each range")
+        seed = data.get("seed", 0)
+        if not _is_int(seed):
+            raise SweepError(f"{where}: seed must be an integer, found {seed!r}")
+        batch = data.get("batch_size")
+        if batch is not None and (not _is_int(batch) or batch < 1):
+            raise SweepError(f"{where}: batch_size must be a positive integer, found {batch!r}")
+        metrics = _names(data.get("metrics", DEFAULT_METRICS), METRICS, f"{where}: metrics")
+        objectives = _names(data.get("objectives", DEFAULT_OBJECTIVES), METRICS, f"{where}: objectives")
+        for o in objectives:
+            if o not in metrics:
+                raise SweepError(f"{where}: objective {o!r} is not among the metrics collected ({_allowed(metrics)})")
+            if o in ("clutch_energy_by_element_J", "jerk_filter"):
+                raise SweepError(f"{where}: objective {o!r} is not a number")
+        weights = data.get("weights", {})
+        if not isinstance(weights, Mapping):
+            raise SweepError(f"{where}: weights must be a table objective = weight, found {weights!r}")
+        for k, v in weights.items():
+            if k not in objectives:
+                raise SweepError(f"{where}: weights: unknown key {k!r}; allowed: {_allowed(objectives)}")
+            if not _is_number(v) or v < 0:
+                raise SweepError(f"{where}: weights.{k} must be a non-negative number, found {v!r}")
+        axes = _axes(data.get("parameters", {}), design, f"{where}: parameters")
+        if design == "lhs" and not any(a.is_range for a in axes):
+            raise SweepError(f"{where}: design 'lhs' needs at least one range {{low, high}} in parameters")
+        return cls(name=name, design=design, axes=tuple(axes), metrics=metrics, objectives=objectives,
+                   weights={k: float(v) for k, v in weights.items()}, samples=samples, seed=seed, batch_size=batch)
+
+    def runs(self) -> list[dict[str, Any]]:
+        """The runs of the design, in a fixed order, without duplicates: one inputs dict each (with ``run_id``).
+
+        Lists are crossed (a grid); ranges are a grid of ``n`` points (design ``grid``) or a
+        Latin hypercube of ``samples`` points seeded with ``seed`` (design ``lhs``, crossed with
+        the lists).  Settings of another controller than a run's are dropped, so a grid over
+        ``ramp.*`` and ``pid.*`` settings does not repeat the same PID run.
+        """
+        lists = [a for a in self.axes if not (self.design == "lhs" and a.is_range)]
+        ranges = [a for a in self.axes if self.design == "lhs" and a.is_range]
+        if ranges:
+            from scipy.stats import qmc
+
+            u = qmc.LatinHypercube(d=len(ranges), seed=self.seed).random(self.samples)
+            cols = [a.scale(u[:, i]) for i, a in enumerate(ranges)]
+            lhs_points = [{a.name: float(c[j]) for a, c in zip(ranges, cols, strict=True)} for j in range(self.samples)]
+        else:
+            lhs_points = [{}]
+        out, seen = [], set()
+        for combo in product(*(a.grid() for a in lists)):
+            base = {a.name: v for a, v in zip(lists, combo, strict=True)}
+            for point in lhs_points:
+                inputs = resolve_inputs({**base, **point})
+                if inputs["run_id"] not in seen:
+                    seen.add(inputs["run_id"])
+                    out.append(inputs)
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        """The spec as plain data (written next to the results as ``sweep.json``)."""
+        params: dict[str, Any] = {}
+        for a in self.axes:
+            if a.is_range:
+                params[a.name] = {"low": a.low, "high": a.high, **({"n": a.n} if a.n else {}), "log": a.log}
+            else:
+                params[a.name] = a.values[0] if len(a.values) == 1 else list(a.values)
+        d = {"name": self.name, "design": self.design, "seed": self.seed, "metrics": list(self.metrics),
+             "objectives": list(self.objectives), "weights": dict(self.weights), "parameters": params}
+        if self.samples is not None:
+            d["samples"] = self.samples
+        return d
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _names(value, allowed: Sequence[str], where: str) -> tuple[str, ...]:
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
+        raise SweepError(f"{where} must be a non-empty list of names, found {value!r}")
+    for v in value:
+        if v not in allowed:
+            raise SweepError(f"{where}: unknown name {v!r}; allowed: {_allowed(allowed)}")
+    if len(set(value)) != len(value):
+        raise SweepError(f"{where}: a name is repeated in {list(value)}")
+    return tuple(value)
+
+
+def _axes(params: Any, design: str, where: str) -> list[Axis]:
+    if not isinstance(params, Mapping):
+        raise SweepError(f"{where} must be a table of parameter = value, list or range, found {params!r}")
+    flat: dict[str, Any] = {}
+    for k, v in params.items():
+        if k in CONTROLLER_PARAMETERS and isinstance(v, Mapping):
+            for kk, vv in v.items():
+                flat[f"{k}.{kk}"] = vv
+        else:
+            flat[k] = v
+    allowed = _parameter_names()
+    if "shift" in flat and ({"from_gear", "to_gear"} & set(flat)):
+        raise SweepError(f"{where}: give either shift or from_gear/to_gear, not both")
+    axes = []
+    for name, value in flat.items():
+        if name not in allowed:
+            ns = name.split(".")[0]
+            if "." in name and ns in CONTROLLER_PARAMETERS:
+                raise SweepError(f"{where}: unknown key {name!r}; allowed for {ns}: "
+                                 f"{_allowed(CONTROLLER_PARAMETERS[ns])}")
+            raise SweepError(f"{where}: unknown key {name!r}; allowed: {_allowed(allowed)}")
+        axes.append(_axis(name, value, design, f"{where}.{name}"))
+    return axes
+
+
+def _kind(name: str) -> type:
+    if name == "controller":
+        return str
+    return SCENARIO_PARAMETERS.get(name, float)
+
+
+def _check_value(name: str, v, where: str):
+    kind = _kind(name)
+    if kind is float:
+        if not _is_number(v):
+            raise SweepError(f"{where}: expected a number, found {v!r}")
+        return float(v)
+    if kind is bool:
+        if not isinstance(v, bool):
+            raise SweepError(f"{where}: expected true or false, found {v!r}")
+        return v
+    if not isinstance(v, str):
+        raise SweepError(f"{where}: expected a string, found {v!r}")
+    if name == "controller":
+        from .compare import CONTROLLERS
+
+        if v not in CONTROLLERS:
+            raise SweepError(f"{where}: unknown controller {v!r}; allowed: {_allowed(CONTROLLERS)}")
+    elif name == "friction":
+        from gearbox_models.friction import FRICTION_MODELS
+
+        if v not in FRICTION_MODELS:
+            raise SweepError(f"{where}: unknown friction model {v!r}; allowed: {_allowed(FRICTION_MODELS)}")
+    elif name in ("shift", "from_gear", "to_gear"):
+        from gearbox_models.shift_table import SHIFT_TABLE
+
+        gears = _parse_shift(v, where) if name == "shift" else (v,)
+        for g in gears:
+            if g not in SHIFT_TABLE:
+                raise SweepError(f"{where}: unknown gear {g!r}; gears are {_allowed(SHIFT_TABLE)}")
+    return v
+
+
+def _parse_shift(v: str, where: str = "shift") -> tuple[str, str]:
+    parts = v.replace("->", "-").split("-")
+    if len(parts) != 2 or not all(p.strip() for p in parts):
+        raise SweepError(f"{where}: a shift is written FROM-TO (e.g. '3-4'), found {v!r}")
+    return parts[0].strip(), parts[1].strip()
+
+
+def _axis(name: str, value, design: str, where: str) -> Axis:
+    if isinstance(value, Mapping):
+        if _kind(name) is not float:
+            raise SweepError(f"{where}: a range {{low, high}} needs a numeric parameter; give a list instead")
+        for k in value:
+            if k not in RANGE_KEYS:
+                raise SweepError(f"{where}: unknown key {k!r}; allowed: {_allowed(RANGE_KEYS)}")
+        for k in ("low", "high"):
+            if k not in value:
+                raise SweepError(f"{where}: a range needs {k}")
+        low, high = _check_value(name, value["low"], f"{where}.low"), _check_value(name, value["high"], f"{where}.high")
+        if not low < high:
+            raise SweepError(f"{where}: low must be below high, found {low} and {high}")
+        log = value.get("log", False)
+        if not isinstance(log, bool):
+            raise SweepError(f"{where}.log: expected true or false, found {log!r}")
+        if log and low <= 0:
+            raise SweepError(f"{where}: a log range needs low > 0, found {low}")
+        n = value.get("n")
+        if design == "grid":
+            if not _is_int(n) or n < 1:
+                raise SweepError(f"{where}: a range in a grid needs n (a positive integer of points), found {n!r}")
+        elif n is not None:
+            raise SweepError(f"{where}: n is for grid designs; design 'lhs' takes samples at the top level")
+        return Axis(name, low=low, high=high, n=n, log=log)
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise SweepError(f"{where}: an empty list")
+        return Axis(name, values=tuple(_check_value(name, v, f"{where}[{i}]") for i, v in enumerate(value)))
+    return Axis(name, values=(_check_value(name, value, where),))
+
+
+def load_spec(path: str | os.PathLike) -> SweepSpec:
+    """Read and validate a sweep spec from a ``.toml``, ``.yaml``/``.yml`` or ``.json`` file."""
+    p = Path(path)
+    if not p.is_file():
+        raise SweepError(f"sweep spec {str(p)!r} does not exist")
+    text = p.read_text()
+    suffix = p.suffix.lower()
+    try:
+        if suffix == ".toml":
+            data = tomllib.loads(text)
+        elif suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        elif suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise SweepError(f"{p.name}: a sweep spec is .toml, .yaml, .yml or .json, found {suffix or 'no suffix'!r}")
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise SweepError(f"{p.name}: cannot parse: {exc}") from None
+    except Exception as exc:  # yaml.YAMLError without importing yaml at the top
+        if type(exc).__module__.startswith("yaml"):
+            raise SweepError(f"{p.name}: cannot parse: {' '.join(str(exc).split())}") from None
+        raise
+    return SweepSpec.from_dict(data if data is not None else {}, where=p.name)
+
+
+# ----------------------------------------------------------------------------- one run
+def resolve_inputs(point: Mapping[str, Any]) -> dict[str, Any]:
+    """The full inputs of one run (every scenario field, the controller and its settings) and its ``run_id``."""
+    point = dict(point)
+    if "shift" in point:
+        point["from_gear"], point["to_gear"] = _parse_shift(point.pop("shift"))
+    controller = point.pop("controller", "ramp")
+    inputs: dict[str, Any] = {k: point.get(k, v) for k, v in SCENARIO_DEFAULTS.items()}
+    inputs["controller"] = controller
+    for k in sorted(point):
+        if "." in k and k.split(".")[0] == controller:
+            inputs[k] = float(point[k])
+    inputs["run_id"] = run_id(inputs)
+    return inputs
+
+
+def run_id(inputs: Mapping[str, Any]) -> str:
+    """Deterministic id of a run: a hash of its inputs (not of the order they were given in)."""
+    body = {k: v for k, v in inputs.items() if k != "run_id"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _settings(inputs: Mapping[str, Any]) -> dict[str, float]:
+    c = inputs["controller"]
+    return {k.split(".", 1)[1]: v for k, v in inputs.items() if "." in k and k.split(".")[0] == c}
+
+
+def build_controller(name: str, scenario, pedal: float, settings: Mapping[str, float] | None = None):
+    """The controller ``name`` for ``scenario`` with ``settings`` (:data:`CONTROLLER_PARAMETERS` of it) applied."""
+    from .compare import make_controller
+
+    settings = dict(settings or {})
+    if not settings:
+        return make_controller(name, scenario, pedal)
+    allowed = CONTROLLER_PARAMETERS.get(name)
+    if allowed is None:
+        raise SweepError(f"controller {name!r} takes no settings here; settings exist for "
+                         f"{_allowed(CONTROLLER_PARAMETERS)}")
+    for k in settings:
+        if k not in allowed:
+            raise SweepError(f"unknown {name} setting {k!r}; allowed: {_allowed(allowed)}")
+    if name == "ramp":
+        from controllers.ramps import RampSettings
+
+        from .scenarios import ramp_controller
+
+        return ramp_controller(scenario, pedal, RampSettings(**settings))
+    return _pid_controller(scenario, pedal, settings)
+
+
+def _pid_controller(scenario, pedal: float, settings: Mapping[str, float]):
+    """:func:`bondshift.compare.pid_controller` with gains and settings replaced."""
+    from dataclasses import replace
+
+    from controllers.pid import DEFAULT_GAINS, PIDShiftController, PIDShiftSettings
+    from controllers.strategy import plan_shift
+    from gearbox_models.vehicle_parameters import rpm
+
+    from .compare import _output_acceleration
+    from .scenarios import GEARBOX_PREFIX, LOCKUP, LOCKUP_CAPACITY, _pack, gear_numbers
+
+    gains = replace(DEFAULT_GAINS, **{k: v for k, v in settings.items() if k in ("kp", "ki", "kd")})
+    shift_settings = PIDShiftSettings(**{k: v for k, v in settings.items() if k not in ("kp", "ki", "kd")})
+    p = scenario.params
+    w_in = rpm(scenario.engine_speed_rpm)
+    ratio_old, _ = gear_numbers(scenario.from_gear, p)
+    ratio_new, _ = gear_numbers(scenario.to_gear, p)
+    plan = plan_shift(
+        scenario.from_gear, scenario.to_gear, scenario.engine_torque, w_in / ratio_old, params=p.gearbox,
+        external_input_inertia=p.engine_pump_inertia + p.turbine_inertia,
+        output_acceleration=_output_acceleration(scenario, ratio_new),
+    )
+    engaged = plan.staying | {plan.oncoming, plan.offgoing}
+    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
+    return PIDShiftController(
+        plan, dt=scenario.dt, gains=gains, settings=shift_settings, element_prefix=GEARBOX_PREFIX,
+        inputs={"pedal": pedal, "grade": scenario.grade}, capacity_limit=limits, held={LOCKUP: LOCKUP_CAPACITY},
+        input_speed_signal="f(turbine)",
+    )
+
+
+def _scenario(inputs: Mapping[str, Any]):
+    from .scenarios import ShiftScenario
+
+    return ShiftScenario(**{k: inputs[k] for k in SCENARIO_DEFAULTS})
+
+
+def _metric_columns(name: str, value) -> dict[str, Any]:
+    if isinstance(value, Mapping):
+        return {f"{name}.{k}": (float(v) if v is not None else math.nan) for k, v in sorted(value.items())}
+    if value is None:
+        return {name: math.nan}
+    if isinstance(value, (bool, np.bool_)):
+        return {name: float(value)}
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return {name: float(value)}
+    return {name: str(value)}
+
+
+def run_one(inputs: Mapping[str, Any], metrics: Sequence[str] = DEFAULT_METRICS) -> dict[str, Any]:
+    """Simulate one run; a result row (inputs, metrics, status, error, wall time). Never raises.
+
+    The plant comes from the per-process cache of :func:`~bondshift.scenarios.build_plant`:
+    only the first run of a process (or of a new friction model) derives and compiles.
+    """
+    from .scenarios import build_plant, initial_state, run_shift
+
+    row: dict[str, Any] = dict(inputs)
+    row.setdefault("run_id", run_id(inputs))
+    t0 = time.perf_counter()
+    try:
+        scenario = _scenario(inputs)
+        plant = build_plant(scenario.friction, scenario.params)
+        _, pedal = initial_state(plant, scenario)
+        controller = build_controller(inputs["controller"], scenario, pedal, _settings(inputs))
+        run = run_shift(scenario, controller, name=inputs["controller"])
+        values = dict(run.metrics)
+        for key in ("step_time_median_us", "step_time_p99_us", "solver_failures"):
+            v = getattr(controller, key, None)
+            if v is not None:
+                values[key] = v
+        for m in metrics:
+            row.update(_metric_columns(m, values.get(m)))
+        row.update(status="ok", error=None, sim_time_s=float(run.wall_time_s))
+    except Exception as exc:  # a failed run is data, not the end of the sweep
+        for m in metrics:
+            if m not in ("clutch_energy_by_element_J", "jerk_filter"):
+                row[m] = math.nan
+        row.update(status="error", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}", sim_time_s=math.nan)
+    row["wall_time_s"] = time.perf_counter() - t0
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+def run_batch(batch: Sequence[Mapping[str, Any]], metrics: Sequence[str] = DEFAULT_METRICS) -> list[dict[str, Any]]:
+    """:func:`run_one` on each run of ``batch`` (the unit of work sent to a Dask worker)."""
+    return [run_one(inputs, metrics) for inputs in batch]
+
+
+def warm_up(runs: Sequence[Mapping[str, Any]]) -> int:
+    """Build (derive, compile, load) what ``runs`` need in this process; returns the process id.
+
+    One short run per distinct (friction, shift, controller) so that the modes a shift
+    visits are compiled and cached before anything is timed.
+    """
+    seen = set()
+    for inputs in runs:
+        key = (inputs["friction"], inputs["from_gear"], inputs["to_gear"], inputs["controller"])
+        if key not in seen:
+            seen.add(key)
+            run_one(inputs, ())
+    return os.getpid()
+
+
+# ----------------------------------------------------------------------------- the store
+PART_GLOB = "part-*.parquet"
+
+
+class ResultStore:
+    """A Parquet dataset folder: one file per finished batch, written atomically; ``sweep.json`` beside them."""
+
+    def __init__(self, directory: str | os.PathLike):
+        self.dir = Path(directory)
+
+    def parts(self) -> list[Path]:
+        return sorted(self.dir.glob(PART_GLOB)) if self.dir.is_dir() else []
+
+    def done(self, include_errors: bool = True) -> set[str]:
+        """Ids already recorded (with ``include_errors=False``: only the successful ones)."""
+        import pyarrow.parquet as pq
+
+        ids: set[str] = set()
+        for part in self.parts():
+            t = pq.read_table(part, columns=["run_id", "status"]).to_pydict()
+            ids.update(i for i, s in zip(t["run_id"], t["status"], strict=True) if include_errors or s == "ok")
+        return ids
+
+    def write(self, rows: Sequence[Mapping[str, Any]]) -> Path:
+        """Append ``rows`` as a new part (temporary file, then an atomic rename)."""
+        import pandas as pd
+
+        self.dir.mkdir(parents=True, exist_ok=True)
+        name = f"part-{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
+        tmp = self.dir / f".{name}.tmp"
+        df = pd.DataFrame(list(rows))
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, self.dir / name)
+        return self.dir / name
+
+
+def load_results(directory: str | os.PathLike) -> pd.DataFrame:
+    """The results of a sweep folder as one DataFrame (one row per run id, the latest record kept)."""
+    import pandas as pd
+
+    store = ResultStore(directory)
+    if not store.dir.is_dir():
+        raise SweepError(f"results folder {str(store.dir)!r} does not exist")
+    frames = [pd.read_parquet(p) for p in store.parts()]
+    frames = [f for f in frames if len(f)]
+    if not frames:
+        return pd.DataFrame(columns=["run_id", "status"])
+    df = pd.concat(frames, ignore_index=True).drop_duplicates("run_id", keep="last").reset_index(drop=True)
+    for c in df.columns:  # a part whose column was all None reads back as NaN: one missing value, None
+        if df[c].dtype == object:
+            df[c] = df[c].astype(object).where(df[c].notna(), None)
+    return df
+
+
+# ----------------------------------------------------------------------------- the sweep
+@dataclass(frozen=True)
+class SweepSummary:
+    """What :func:`run_sweep` did."""
+
+    out_dir: Path
+    total: int
+    skipped: int
+    ran: int
+    failed: int
+    wall_time_s: float
+    ran_ids: tuple[str, ...] = ()
+    interrupted: bool = False
+
+    @property
+    def throughput(self) -> float:
+        """Runs per second of this call (after the warm-up)."""
+        return self.ran / self.wall_time_s if self.wall_time_s > 0 else math.nan
+
+    def line(self) -> str:
+        """One line for the terminal."""
+        state = "interrupted" if self.interrupted else "done"
+        return (f"{state}: {self.ran} runs ({self.failed} failed), {self.skipped} skipped as already done, "
+                f"{self.total} in the design; {self.throughput:.2f} runs/s; results in {self.out_dir}/")
+
+
+def _batches(runs: Sequence[dict], size: int) -> list[list[dict]]:
+    return [list(runs[i:i + size]) for i in range(0, len(runs), size)]
+
+
+def _error_rows(batch: Sequence[Mapping[str, Any]], metrics: Sequence[str], exc: BaseException) -> list[dict]:
+    rows = []
+    for inputs in batch:
+        row = dict(inputs)
+        row.update({m: math.nan for m in metrics if m not in ("clutch_energy_by_element_J", "jerk_filter")})
+        row.update(status="error", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}",
+                   sim_time_s=math.nan, wall_time_s=math.nan, worker=None)
+        rows.append(row)
+    return rows
+
+
+class _Progress:
+    """A rich progress bar: runs done, failures, runs/s; a no-op when disabled."""
+
+    def __init__(self, total: int, enabled: bool, title: str):
+        self.enabled, self.failures, self.done, self.t0 = enabled, 0, 0, time.perf_counter()
+        if not enabled:
+            return
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.bar = Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("failures {task.fields[failures]}"), TextColumn("{task.fields[rate]:.2f} runs/s"),
+            TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+        )
+        self.task = self.bar.add_task(title, total=total, failures=0, rate=0.0)
+        self.bar.start()
+
+    def update(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        self.done += len(rows)
+        self.failures += sum(r["status"] != "ok" for r in rows)
+        if self.enabled:
+            rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
+            self.bar.update(self.task, advance=len(rows), failures=self.failures, rate=rate)
+
+    def close(self) -> None:
+        if self.enabled:
+            self.bar.stop()
+
+
+def run_sweep(
+    spec: SweepSpec | str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    executor: str = "dask",
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    client=None,
+    resume: bool = False,
+    retry_failed: bool = False,
+    batch_size: int | None = None,
+    max_runs: int | None = None,
+    progress: bool = False,
+    warm: bool = True,
+    on_batch: Callable[[list[dict]], None] | None = None,
+) -> SweepSummary:
+    """Run the sweep ``spec`` into the Parquet dataset folder ``out_dir``.
+
+    Parameters
+    ----------
+    executor
+        ``"dask"`` (default) or ``"serial"`` (in this process, same rows).
+    scheduler, n_workers, client
+        Dask: an existing ``distributed.Client``; else ``Client(scheduler)`` for an address
+        ``tcp://HOST:PORT``; else a ``LocalCluster`` of ``n_workers`` single-threaded
+        worker processes (default one per core), closed at the end.
+    resume
+        Continue a sweep in ``out_dir``: runs already recorded are skipped.  Without it a
+        folder that already holds results is refused.
+    retry_failed
+        With ``resume``: run again the runs recorded as errors.
+    batch_size
+        Runs per task and per Parquet part (default ``spec.batch_size``, else about four
+        tasks per worker and at most 8 runs each).
+    max_runs
+        Stop after this many new runs (a deliberately partial sweep, e.g. to check a spec).
+    progress
+        Show a progress bar (runs done, failures, runs/s) on stderr.
+    warm
+        Build the plant and compile its functions in every worker before the timed runs.
+    on_batch
+        Called with the rows of every batch once they are on disk.
+    """
+    if not isinstance(spec, SweepSpec):
+        spec = load_spec(spec)
+    if executor not in ("dask", "serial"):
+        raise SweepError(f"executor {executor!r} is not known; allowed: dask, serial")
+    store = ResultStore(out_dir)
+    existing = store.parts()
+    if existing and not resume:
+        raise SweepError(f"{str(store.dir)!r} already holds sweep results ({len(existing)} files); "
+                         "pass --resume to continue it, or choose another folder")
+    store.dir.mkdir(parents=True, exist_ok=True)
+    meta = store.dir / "sweep.json"
+    if not meta.exists():
+        tmp = store.dir / ".sweep.json.tmp"
+        tmp.write_text(json.dumps(spec.as_dict(), indent=2))
+        os.replace(tmp, meta)
+    runs = spec.runs()
+    done = store.done(include_errors=not retry_failed) if resume else set()
+    todo = [r for r in runs if r["run_id"] not in done]
+    if max_runs is not None:
+        todo = todo[:max(0, max_runs)]
+    skipped = len(runs) - len([r for r in runs if r["run_id"] not in done])
+    metrics = tuple(spec.metrics)
+    ran_ids: list[str] = []
+    failed = 0
+    interrupted = False
+
+    def record(rows: list[dict]) -> None:
+        nonlocal failed
+        store.write(rows)
+        ran_ids.extend(r["run_id"] for r in rows)
+        failed += sum(r["status"] != "ok" for r in rows)
+        bar.update(rows)
+        if on_batch is not None:
+            on_batch(rows)
+
+    if not todo:
+        return SweepSummary(store.dir, len(runs), skipped, 0, 0, 0.0)
+
+    if executor == "serial":
+        size = batch_size or spec.batch_size or 4
+        if warm:
+            warm_up(todo)
+        bar = _Progress(len(todo), progress, spec.name)
+        t0 = time.perf_counter()
+        try:
+            for batch in _batches(todo, size):
+                record(run_batch(batch, metrics))
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            bar.close()
+        return SweepSummary(store.dir, len(runs), skipped, len(ran_ids), failed, time.perf_counter() - t0,
+                            tuple(ran_ids), interrupted)
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    own = client is None
+    if own:
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+    futures = []
+    bar = _Progress(0, False, spec.name)
+    try:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        size = batch_size or spec.batch_size or max(1, min(8, math.ceil(len(todo) / (4 * workers))))
+        if warm:
+            client.run(warm_up, todo)
+        batches = _batches(todo, size)
+        bar = _Progress(len(todo), progress, spec.name)
+        t0 = time.perf_counter()
+        futures = client.map(run_batch, batches, metrics=metrics, pure=False)
+        by_key = {f.key: b for f, b in zip(futures, batches, strict=True)}
+        for fut in as_completed(futures):
+            try:
+                rows = fut.result()
+            except Exception as exc:  # a lost worker (e.g. killed) fails its batch, not the sweep
+                rows = _error_rows(by_key[fut.key], metrics, exc)
+            record(rows)
+        wall = time.perf_counter() - t0
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        bar.close()
+        if futures:
+            client.cancel(futures)
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return SweepSummary(store.dir, len(runs), skipped, len(ran_ids), failed, wall, tuple(ran_ids), interrupted)
+
+
+# ----------------------------------------------------------------------------- analysis
+def _ok(df):
+    return df[df["status"] == "ok"] if "status" in df.columns else df
+
+
+def pareto_front(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES):
+    """The non-dominated rows of ``df`` for ``objectives`` (all minimised), successful runs only.
+
+    A row is dominated when another is no worse in every objective and better in one.
+    """
+    missing = [o for o in objectives if o not in df.columns]
+    if missing:
+        raise SweepError(f"objectives {missing} are not columns of the results ({_allowed(df.columns)})")
+    d = _ok(df).dropna(subset=list(objectives))
+    x = d[list(objectives)].to_numpy(float)
+    keep = np.ones(len(x), bool)
+    for i in range(len(x)):
+        dominated = np.all(x <= x[i], axis=1) & np.any(x < x[i], axis=1)
+        keep[i] = not dominated.any()
+    return d[keep]
+
+
+def plot_pareto(df, path: str | os.PathLike, objectives: Sequence[str] = DEFAULT_OBJECTIVES) -> Path:
+    """Scatter of the first two objectives coloured by the third, the Pareto front ringed; a PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if len(objectives) not in (2, 3):
+        raise SweepError(f"plot_pareto takes 2 or 3 objectives, found {list(objectives)}")
+    d = _ok(df).dropna(subset=list(objectives))
+    front = pareto_front(d, objectives)
+    fig = Figure(figsize=(7, 5), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    x, y = objectives[0], objectives[1]
+    if len(objectives) == 3:
+        sc = ax.scatter(d[x], d[y], c=d[objectives[2]], cmap="viridis", s=18, alpha=0.8)
+        fig.colorbar(sc, ax=ax, label=objectives[2])
+    else:
+        ax.scatter(d[x], d[y], s=18, color="0.6")
+    ax.scatter(front[x], front[y], s=70, facecolors="none", edgecolors="crimson", linewidths=1.5,
+               label=f"Pareto front ({len(front)} of {len(d)})")
+    if len(objectives) == 2:  # a 3-objective front projected on two axes is not a line
+        f2 = front.sort_values(x)
+        ax.plot(f2[x], f2[y], color="crimson", lw=0.8, alpha=0.6)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    ax.set_title("sweep: " + " vs ".join(objectives))
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
+
+
+@dataclass(frozen=True)
+class ShiftCalibration:
+    """The chosen controller and settings of one shift type."""
+
+    controller: str
+    settings: Mapping[str, float]
+    score: float = math.nan
+    runs: int = 0
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Best controller settings per shift type (``(from_gear, to_gear)`` -> :class:`ShiftCalibration`)."""
+
+    shifts: Mapping[tuple[str, str], ShiftCalibration]
+    objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
+    weights: Mapping[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def for_shift(self, from_gear: str, to_gear: str) -> ShiftCalibration | None:
+        return self.shifts.get((str(from_gear), str(to_gear)))
+
+    def controller(self, scenario, pedal: float, default: str = "pid"):
+        """The calibrated controller for ``scenario`` (``default`` with its own settings if its shift is absent)."""
+        cal = self.for_shift(scenario.from_gear, scenario.to_gear)
+        if cal is None:
+            return build_controller(default, scenario, pedal)
+        return build_controller(cal.controller, scenario, pedal, cal.settings)
+
+
+def best_settings(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
+                  weights: Mapping[str, float] | None = None) -> dict[tuple[str, str], ShiftCalibration]:
+    """Per shift type, the controller settings with the lowest mean weighted objective over its operating points.
+
+    Each objective is divided by its median over the shift's successful runs (so that
+    J and m/s^3 can be added) and weighted (default 1).  Operating points where every run
+    failed are ignored; settings that failed elsewhere lose to settings that never failed.
+    """
+    import pandas as pd
+
+    weights = {o: float((weights or {}).get(o, 1.0)) for o in objectives}
+    out: dict[tuple[str, str], ShiftCalibration] = {}
+    df = df.copy()
+    df["_shift"] = list(zip(df["from_gear"].astype(str), df["to_gear"].astype(str), strict=True))
+    op_cols = [c for c in ("engine_speed_rpm", "engine_torque", "grade", "friction", "duration", "dt", "hydraulic")
+               if c in df.columns]
+    for shift, d in df.groupby("_shift", sort=True):
+        ok_any = d.groupby(op_cols, dropna=False)["status"].transform(lambda s: (s == "ok").any())
+        d = d[ok_any.astype(bool)].copy()
+        ok = d["status"] == "ok"
+        if not ok.any():
+            continue
+        score = pd.Series(0.0, index=d.index)
+        for o in objectives:
+            med = float(np.nanmedian(d.loc[ok, o].astype(float)))
+            scale = med if med and math.isfinite(med) else 1.0
+            score += weights[o] * d[o].astype(float) / abs(scale)
+        d["_score"] = score.where(ok)
+        best = None
+        for controller, dc in d.groupby("controller", sort=True):
+            cols = sorted(c for c in dc.columns if c.startswith(f"{controller}."))
+            key = dc[cols].astype(float).round(12).astype(str).agg("|".join, axis=1) if cols else pd.Series(
+                "", index=dc.index)
+            for _, g in dc.groupby(key, sort=True):
+                errors = int((g["status"] != "ok").sum())
+                mean = float(g["_score"].mean())
+                if not math.isfinite(mean):
+                    continue
+                cand = (errors, mean)
+                if best is None or cand < best[0]:
+                    settings = {c.split(".", 1)[1]: float(g[c].iloc[0]) for c in cols if pd.notna(g[c].iloc[0])}
+                    best = (cand, ShiftCalibration(str(controller), settings, mean, len(g)))
+        if best is not None:
+            out[shift] = best[1]
+    return out
+
+
+def write_calibration(df, path: str | os.PathLike, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
+                      weights: Mapping[str, float] | None = None, source: str = "") -> Path:
+    """Write :func:`best_settings` of the results ``df`` as a calibration file (``.toml`` or ``.json``)."""
+    shifts = best_settings(df, objectives, weights)
+    if not shifts:
+        raise SweepError("no successful runs to calibrate from")
+    data = {
+        "version": 1,
+        "source": source,
+        "objectives": list(objectives),
+        "weights": {o: float((weights or {}).get(o, 1.0)) for o in objectives},
+        "shifts": {f"{a}-{b}": {"controller": c.controller, "score": c.score, "runs": c.runs,
+                                "settings": dict(c.settings)} for (a, b), c in shifts.items()},
+    }
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".json":
+        text = json.dumps(data, indent=2)
+    elif out.suffix.lower() == ".toml":
+        text = _toml(data)
+    else:
+        raise SweepError(f"{out.name}: a calibration file is .toml or .json")
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)
+    return out
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def _toml(data: Mapping[str, Any]) -> str:
+    lines = ["# bondshift calibration: best controller settings per shift type (bondshift sweep)"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
+    lines += ["", "[weights]", *(f"{k} = {_toml_value(v)}" for k, v in data["weights"].items())]
+    for name, s in data["shifts"].items():
+        lines += ["", f"[shifts.{json.dumps(name)}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in s.items() if k != "settings"]
+        lines.append(f"[shifts.{json.dumps(name)}.settings]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in s["settings"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def load_calibration(path: str | os.PathLike) -> Calibration:
+    """Read a calibration file written by :func:`write_calibration` (validated: controller and setting names)."""
+    p = Path(path)
+    if not p.is_file():
+        raise SweepError(f"calibration file {str(p)!r} does not exist")
+    try:
+        data = tomllib.loads(p.read_text()) if p.suffix.lower() == ".toml" else json.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise SweepError(f"{p.name}: cannot parse: {exc}") from None
+    allowed_top = ("version", "source", "objectives", "weights", "shifts")
+    for k in data:
+        if k not in allowed_top:
+            raise SweepError(f"{p.name}: unknown key {k!r}; allowed: {_allowed(allowed_top)}")
+    if data.get("version") != 1:
+        raise SweepError(f"{p.name}: version must be 1, found {data.get('version')!r}")
+    shifts = {}
+    for name, s in (data.get("shifts") or {}).items():
+        where = f"{p.name}: shifts.{name}"
+        for k in s:
+            if k not in ("controller", "score", "runs", "settings"):
+                raise SweepError(f"{where}: unknown key {k!r}; allowed: controller, score, runs, settings")
+        controller = s.get("controller")
+        if controller not in CONTROLLER_PARAMETERS:
+            raise SweepError(f"{where}: controller {controller!r}; allowed: {_allowed(CONTROLLER_PARAMETERS)}")
+        settings = dict(s.get("settings") or {})
+        for k, v in settings.items():
+            if k not in CONTROLLER_PARAMETERS[controller]:
+                raise SweepError(f"{where}.settings: unknown key {k!r}; allowed: "
+                                 f"{_allowed(CONTROLLER_PARAMETERS[controller])}")
+            if not _is_number(v):
+                raise SweepError(f"{where}.settings.{k}: expected a number, found {v!r}")
+        shifts[_parse_shift(name, where)] = ShiftCalibration(controller, {k: float(v) for k, v in settings.items()},
+                                                             float(s.get("score", math.nan)), int(s.get("runs", 0)))
+    return Calibration(shifts, tuple(data.get("objectives", DEFAULT_OBJECTIVES)), dict(data.get("weights", {})),
+                       str(data.get("source", "")))

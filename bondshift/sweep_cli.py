@@ -1,0 +1,126 @@
+"""``bondshift sweep``: run a scenario sweep on Dask, and analyse its results.
+
+Mount in :mod:`bondshift.cli` with either (or both)::
+
+    app.command("sweep")(sweep_command)        # bondshift sweep SPEC [options]
+    app.add_typer(sweep_app, name="sweeps")    # bondshift sweeps run|pareto|calibrate ...
+
+Errors a user can cause raise :class:`bondshift.sweep.SweepError` (a ``ValueError``: one
+readable line through ``bondshift.cli.main``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+__all__ = ["calibrate_command", "pareto_command", "sweep_app", "sweep_command"]
+
+sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Pareto front, calibration.",
+                        no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+_OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, one file per finished batch).")
+_OBJ = typer.Option("--objectives", help="Comma-separated objectives (default: those of the sweep's spec).")
+
+
+def sweep_command(
+    spec: Annotated[str, typer.Argument(help="Sweep spec: a .toml, .yaml or .json file.")],
+    out: Annotated[str, _OUT] = "bondshift-sweep",
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Worker processes of the LocalCluster (default: one per core).")
+    ] = None,
+    serial: Annotated[bool, typer.Option("--serial", help="Run in this process, without Dask.")] = False,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the sweep in --out, skipping runs done.")] = False,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="With --resume: run failed runs again.")] = False,
+    batch_size: Annotated[int | None, typer.Option("--batch-size", help="Runs per task and per Parquet file.")] = None,
+    max_runs: Annotated[int | None, typer.Option("--max-runs", help="Stop after this many new runs.")] = None,
+    pareto: Annotated[str | None, typer.Option("--pareto", help="Also plot the Pareto front to this PNG.")] = None,
+    calibration: Annotated[
+        str | None, typer.Option("--calibration", help="Also write the best settings per shift (.toml or .json).")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Run the scenario sweep SPEC; results stream to a Parquet dataset in --out.
+
+    Interrupt with Ctrl-C at any time: finished runs are on disk; ``--resume`` continues.
+
+    Examples: ``bondshift sweep upshifts.toml -o runs/``, ``bondshift sweep upshifts.toml -o runs/ --resume``,
+    ``bondshift sweep upshifts.toml --scheduler tcp://10.0.0.5:8786 --calibration calibration.toml``
+    """
+    from .sweep import load_results, load_spec, plot_pareto, run_sweep, write_calibration
+
+    the_spec = load_spec(spec)
+    try:
+        summary = run_sweep(the_spec, out, executor="serial" if serial else "dask", scheduler=scheduler,
+                            n_workers=workers, resume=resume, retry_failed=retry_failed, batch_size=batch_size,
+                            max_runs=max_runs, progress=not quiet)
+    except KeyboardInterrupt:
+        done = len(load_results(out))
+        typer.echo(f"interrupted: {done} runs are saved in {out}/; continue with --resume", err=True)
+        raise typer.Exit(130) from None
+    typer.echo(summary.line())
+    if pareto or calibration:
+        df = load_results(out)
+        if pareto:
+            typer.echo(f"wrote {plot_pareto(df, pareto, the_spec.objectives)}")
+        if calibration:
+            path = write_calibration(df, calibration, the_spec.objectives, the_spec.weights, source=the_spec.name)
+            typer.echo(f"wrote {path}")
+
+
+def _objectives(results: str, objectives: str | None) -> tuple[str, ...]:
+    import json
+    from pathlib import Path
+
+    from .sweep import DEFAULT_OBJECTIVES
+
+    if objectives:
+        return tuple(o.strip() for o in objectives.split(",") if o.strip())
+    meta = Path(results) / "sweep.json"
+    if meta.is_file():
+        return tuple(json.loads(meta.read_text()).get("objectives", DEFAULT_OBJECTIVES))
+    return DEFAULT_OBJECTIVES
+
+
+def pareto_command(
+    results: Annotated[str, typer.Argument(help="Results folder of a sweep.")],
+    output: Annotated[str, typer.Option("-o", "--output", help="PNG file.")] = "pareto.png",
+    objectives: Annotated[str | None, _OBJ] = None,
+) -> None:
+    """Plot the Pareto front of a sweep (default: jerk vs clutch energy vs shift time) and list its runs."""
+    from .sweep import load_results, pareto_front, plot_pareto
+
+    objs = _objectives(results, objectives)
+    df = load_results(results)
+    front = pareto_front(df, objs)
+    cols = [c for c in ("run_id", "from_gear", "to_gear", "controller") if c in front.columns]
+    cols += [c for c in front.columns if "." in c and front[c].notna().any() and c.split(".")[0] in ("ramp", "pid")]
+    typer.echo(front[cols + list(objs)].to_string(index=False))
+    typer.echo(f"wrote {plot_pareto(df, output, objs)}")
+
+
+def calibrate_command(
+    results: Annotated[str, typer.Argument(help="Results folder of a sweep.")],
+    output: Annotated[str, typer.Option("-o", "--output", help="Calibration file.")] = "calibration.toml",
+    objectives: Annotated[str | None, _OBJ] = None,
+) -> None:
+    """Write the best controller settings per shift type of a sweep as a calibration file."""
+    import json
+    from pathlib import Path
+
+    from .sweep import load_results, write_calibration
+
+    objs = _objectives(results, objectives)
+    meta = Path(results) / "sweep.json"
+    info = json.loads(meta.read_text()) if meta.is_file() else {}
+    path = write_calibration(load_results(results), output, objs, info.get("weights"), source=info.get("name", ""))
+    typer.echo(f"wrote {path}")
+
+
+sweep_app.command("run")(sweep_command)
+sweep_app.command("pareto")(pareto_command)
+sweep_app.command("calibrate")(calibrate_command)
