@@ -62,24 +62,31 @@ def _output_acceleration(scenario: ShiftScenario, ratio_new: float) -> float:
     return scenario.engine_torque * ratio_new / vehicle_inertia_at_output
 
 
-def _mpc(kind: str):
-    def factory(scenario: ShiftScenario, pedal: float):
-        try:
-            from controllers import shift_control
-        except ImportError as exc:  # pragma: no cover - the MPC controllers land with issue 6
-            raise ValueError(f"controller {kind!r} is not available yet ({exc})") from None
-        return shift_control.make(kind, scenario, pedal)
+def _shared(kind: str):
+    """A controller of the head to head (:mod:`bondshift.experiments`): shared phases, own speed phase."""
 
+    def factory(scenario: ShiftScenario, pedal: float):
+        from .experiments import make_controller as make_shared
+
+        return make_shared(kind, scenario)
+
+    factory.__doc__ = f"The {kind} shift controller of the head to head (shared phase structure, tuned defaults)."
     return factory
 
 
 CONTROLLERS: dict[str, Callable] = {
     "ramp": ramp_controller,
-    "pid": pid_controller,
-    "mpc": _mpc("mpc"),
-    "mimo_mpc": _mpc("mimo_mpc"),
+    "pid": _shared("PID"),
+    "mpc": _shared("MPC"),
+    "mimo_mpc": _shared("MIMO MPC"),
+    "pid_multi": pid_controller,
 }
-"""Controller name -> factory ``(scenario, pedal) -> controller``."""
+"""Controller name -> factory ``(scenario, pedal) -> controller``.
+
+``pid``, ``mpc`` and ``mimo_mpc`` share one phase structure and differ only in the speed
+phase (tuned on the 3 -> 4 shift, see ``docs/experiments.md``); ``pid_multi`` is the PID
+shift controller tuned over 13 single-step shifts (:mod:`controllers.pid`).
+"""
 
 
 def make_controller(name: str, scenario: ShiftScenario, pedal: float):

@@ -1,7 +1,7 @@
 """The main demo: derive the 7-speed gearbox, then compare shift controllers on the 3 -> 4 upshift.
 
 Writes the shift diagrams (PNG, SVG) and the metrics (CSV, JSON) to ``./bondshift-out/``.
-The MPC controllers join the comparison when :mod:`controllers.shift_control` is present.
+PID, MPC and MIMO MPC share one phase structure and differ in the speed phase.
 """
 
 from __future__ import annotations
@@ -15,11 +15,7 @@ DEMO_CONTROLLERS = ("ramp", "pid", "mpc", "mimo_mpc")
 
 
 def available_controllers() -> list[str]:
-    """The demo's controllers that exist in this installation."""
-    try:
-        import controllers.shift_control  # noqa: F401
-    except ImportError:
-        return ["ramp", "pid"]
+    """The demo's controllers."""
     return list(DEMO_CONTROLLERS)
 
 

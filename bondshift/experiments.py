@@ -1,0 +1,744 @@
+"""Experiments of issue 6: the 3 -> 4 power-on upshift under ramps, PID, MPC and MIMO MPC.
+
+Experiment 2, :func:`head_to_head`: every controller on :class:`~bondshift.scenarios.ShiftScenario`
+at the same target speed-phase durations (0.3, 0.4, 0.5 s), with the metrics of
+:func:`simulator.metrics.compute_metrics` plus constraint violations, solver failures and
+step times; :func:`format_table` prints the rows and the MPC-vs-PID ratios.
+
+Experiment 1, :func:`thesis_reproduction`: the thesis' MPC horizons (``Np`` 10, ``Nc`` 3)
+and weights on the same shift.  :func:`robustness`: the nominal tunings on plants with
+another friction law.  :func:`tune_all`: the tuning behind the controllers' defaults (the
+cost :func:`shift_cost`, the same plant and budget for PID and MPC).  Run
+``python -m bondshift.experiments [--tune] [--markdown]``; results in ``docs/experiments.md``.
+
+The controllers are built by :func:`make_controller` from the scenario: the shift plan
+(:func:`controllers.strategy.plan_shift`) at the operating point, the pedal of the
+operating point, the capacity limits of the clutch packs.  The closed-loop ones are
+:class:`controllers.shift_control.ShiftController` with a PID, MPC or MIMO MPC speed phase;
+the ramp baseline is :func:`bondshift.scenarios.ramp_controller` with its ``t_speed`` set
+to the target duration.
+
+Metrics added to those of :func:`~bondshift.scenarios.run_shift`
+---------------------------------------------------------------
+``constraint_violations``
+    Samples of the shift window (PREP .. REINST) at which a clutch capacity is outside
+    :math:`[0, T_{max}]` of its pack, the engine cut is outside
+    :math:`[0, c_{max} T_{in}]`, or the engine (input) speed flares more than
+    :data:`FLARE_RPM` above its value at the start of the speed phase.
+``solver_failures``, ``step_time_median_us``, ``step_time_p99_us``
+    From the controller (:meth:`controllers.shift_control.ShiftController.stats`); the
+    ramp has no speed-phase law (NaN step times, 0 failures).
+``vdv_shift_mps175``
+    The VDV of the *change* of the vehicle acceleration from its value at t = 0.  The
+    simulator's ``vdv_mps175`` filters the acceleration with the Wd weighting starting at
+    rest, but the scenario starts accelerating at 2.2 m/s^2, so its start-up transient
+    (Wd's 0.4 Hz high-pass) dominates that VDV and is the same for every controller; Wd
+    has zero gain at DC, so subtracting the initial value is the response of a filter
+    that was in steady state at t = 0.
+``peak_jerk_after_torque_phase_mps3``
+    Peak filtered jerk in SPEED and REINST only -- the part of the shift where the
+    controllers differ (the phases before are shared).
+``speed_tracking_rms_rads``
+    RMS of (profile - measured oncoming slip) over the speed phase, times the input speed
+    per unit slip [rad/s] (closed-loop controllers only).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from controllers.pid import PIDGains, PIDShiftSettings
+from controllers.ramps import RampSettings
+from controllers.shift_control import (
+    MIMO_MPC_TUNING,
+    MPC_TUNING,
+    PID_GAINS,
+    SHIFT_SETTINGS,
+    MPCSpeedLaw,
+    MPCTuning,
+    PIDSpeedLaw,
+    ShiftController,
+    SignalNames,
+)
+from controllers.strategy import plan_shift
+from gearbox_models.shift_table import shift_elements_of_shift
+from gearbox_models.vehicle_parameters import rpm
+
+from .scenarios import (
+    GEARBOX_PREFIX,
+    LOCKUP,
+    LOCKUP_CAPACITY,
+    ShiftRun,
+    ShiftScenario,
+    _locked_elements,
+    build_plant,
+    gear_numbers,
+    initial_state,
+    ramp_controller,
+    run_shift,
+)
+
+__all__ = [
+    "BASE_TUNING",
+    "CONTROLLERS",
+    "FLARE_RPM",
+    "MIMO_BOUNDS",
+    "MPC_BOUNDS",
+    "NOMINAL",
+    "RATIO_KEYS",
+    "ROW_KEYS",
+    "THESIS_WEIGHTS",
+    "TUNING_DURATIONS",
+    "CostScales",
+    "ExperimentError",
+    "MPCTuningResult",
+    "TuningReport",
+    "calibrate_landing",
+    "evaluate",
+    "format_table",
+    "head_to_head",
+    "machine_note",
+    "main",
+    "make_controller",
+    "output_acceleration",
+    "plan_for",
+    "ratios",
+    "robustness",
+    "shift_cost",
+    "thesis_reproduction",
+    "thesis_tuning",
+    "tune_all",
+    "tune_mpc_weights",
+    "tune_pid_gains",
+    "tuning_cost",
+]
+
+NOMINAL = ShiftScenario()
+"""The nominal scenario: the thesis' 3 -> 4 power-on upshift at 2500 rpm and 250 N m."""
+
+BASE_TUNING = MPCTuning()
+"""The fields :func:`tune_mpc_weights` does not tune come from here."""
+
+CONTROLLERS = ("ramp", "PID", "MPC", "MIMO MPC")
+"""The controllers of the head to head, in table order."""
+
+FLARE_RPM = 30.0
+"""Input-speed flare above the speed-phase start that counts as a constraint violation [rpm]."""
+
+MAX_CUT_FRACTION = PIDShiftSettings().max_cut_fraction
+
+
+class ExperimentError(ValueError):
+    """An experiment asked for something it cannot run (unknown controller, bad duration)."""
+
+
+# ============================================================================== set-up
+def output_acceleration(scenario: ShiftScenario) -> float:
+    """Expected gearbox output-shaft acceleration in the new gear [rad/s^2].
+
+    The new gear's static output torque against the road load at the operating point,
+    over the vehicle's mass plus the wheels' inertia:
+    :math:`\\dot\\omega_{out} = \\frac{i_{fd}}{r_w}\\,
+    \\frac{T_{in} i_{new} i_{fd}/r_w - m g c_{rr} - \\tfrac12\\rho C_d A v^2 - m g \\sin\\alpha}{m + J_w/r_w^2}`.
+    """
+    p = scenario.params
+    w_e = rpm(scenario.engine_speed_rpm)
+    i_old, i_new = gear_numbers(scenario.from_gear, p)[0], gear_numbers(scenario.to_gear, p)[0]
+    v = w_e / (i_old * p.final_drive_ratio) * p.wheel_radius
+    drive = scenario.engine_torque * i_new * p.final_drive_ratio / p.wheel_radius
+    road = (p.vehicle_mass * p.gravity * (p.rolling_resistance * math.tanh(v / p.rolling_speed_epsilon)
+                                          + math.sin(scenario.grade))
+            + 0.5 * p.air_density * p.drag_area * v * v)
+    a = (drive - road) / (p.vehicle_mass + p.wheel_inertia / p.wheel_radius**2)
+    return a * p.final_drive_ratio / p.wheel_radius
+
+
+def plan_for(scenario: ShiftScenario):
+    """The :class:`~controllers.strategy.ShiftPlan` of the scenario's shift at its operating point."""
+    p = scenario.params
+    w_out = rpm(scenario.engine_speed_rpm) / gear_numbers(scenario.from_gear, p)[0]
+    return plan_shift(scenario.from_gear, scenario.to_gear, scenario.engine_torque, w_out, params=p.gearbox,
+                      external_input_inertia=p.engine_pump_inertia + p.turbine_inertia,
+                      output_acceleration=output_acceleration(scenario))
+
+
+def _limits(scenario: ShiftScenario) -> dict[str, float]:
+    from gearbox_models.parameters import DEFAULT_CLUTCHES
+
+    off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    out = {GEARBOX_PREFIX + e: DEFAULT_CLUTCHES[e].max_dynamic_torque for e in (off, on, *stay)}
+    return out
+
+
+def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4, *,
+                    gains: PIDGains | None = None, tuning: MPCTuning | None = None,
+                    settings: PIDShiftSettings | None = None, solver: str = "auto"):
+    """A controller of the head to head for ``scenario`` with target speed-phase duration ``duration`` [s].
+
+    Parameters
+    ----------
+    kind
+        ``"ramp"``, ``"PID"``, ``"MPC"`` or ``"MIMO MPC"``.
+    gains
+        PID (and MPC-fallback) gains; default :data:`controllers.shift_control.PID_GAINS`.
+    tuning
+        MPC tuning; default :data:`~controllers.shift_control.MPC_TUNING` /
+        :data:`~controllers.shift_control.MIMO_MPC_TUNING`.
+    settings
+        Shared levels, timing and profile settings (default
+        :data:`controllers.shift_control.SHIFT_SETTINGS`), with ``speed_time = duration``.
+
+    Raises
+    ------
+    ExperimentError
+        For an unknown kind or a non-positive duration.
+    """
+    if kind not in CONTROLLERS:
+        raise ExperimentError(f"unknown controller {kind!r}; controllers are {list(CONTROLLERS)}")
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
+        raise ExperimentError(f"target speed-phase duration must be a positive number [s], found {duration!r}")
+    plant = build_plant(scenario.friction, scenario.params)
+    _, pedal = initial_state(plant, scenario)
+    if kind == "ramp":
+        return ramp_controller(scenario, pedal, RampSettings(t_speed=float(duration)))
+    plan = plan_for(scenario)
+    s = replace(settings or SHIFT_SETTINGS, speed_time=float(duration))
+    limits = _limits(scenario)
+    cap_on = limits[GEARBOX_PREFIX + plan.oncoming]
+    gains = PID_GAINS if gains is None else gains
+    if kind == "PID":
+        law = PIDSpeedLaw(plan, duration, gains, dt=scenario.dt, capacity=cap_on, settings=s)
+    else:
+        mimo = kind == "MIMO MPC"
+        if tuning is None:
+            tuning = MIMO_MPC_TUNING if mimo else MPC_TUNING
+        law = MPCSpeedLaw(plan, duration, tuning, mimo=mimo, dt=scenario.dt, capacity=cap_on, settings=s,
+                          gains=gains, params=scenario.params, solver=solver)
+    signals = SignalNames(output_torque_scale=1.0 / scenario.params.final_drive_ratio)
+    return ShiftController(plan, law, dt=scenario.dt, settings=s, element_prefix=GEARBOX_PREFIX,
+                           inputs={"pedal": pedal, "grade": scenario.grade}, capacity_limit=limits,
+                           held={LOCKUP: LOCKUP_CAPACITY}, signals=signals)
+
+
+# ============================================================================== evaluation
+def _speed_phase(run: ShiftRun) -> tuple[float, float] | None:
+    for ph in run.results.phases:
+        if ph.name == "SPEED":
+            return ph.start, ph.end
+    return None
+
+
+def _extra_metrics(run: ShiftRun, controller) -> dict:
+    """The metrics this module adds (see the module docstring)."""
+    from gearbox_models.parameters import DEFAULT_CLUTCHES
+    from simulator.metrics import compute_metrics, jerk, peak_abs, vdv
+
+    res = run.results
+    bounds = {f"cap_{e}": (0.0, DEFAULT_CLUTCHES[e].max_dynamic_torque) for e in DEFAULT_CLUTCHES
+              if f"cap_{e}" in res.signals}
+    bounds["tau_int"] = (0.0, MAX_CUT_FRACTION * run.scenario.engine_torque)
+    m = compute_metrics(res, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
+                        clutch_elements=tuple(run.metrics["clutch_energy_by_element_J"]), bounds=bounds).as_dict()
+    out = {"constraint_violations": m["constraint_violations"]}
+    sp = _speed_phase(run)
+    t = res.time
+    if sp is not None:
+        w = res["w_turbine_rpm"]
+        k0 = int(np.searchsorted(t, sp[0]))
+        window = (t >= sp[0]) & (t <= max(ph.end for ph in res.phases))
+        out["flare_samples"] = int(np.count_nonzero(window & (w > w[k0] + FLARE_RPM)))
+        out["constraint_violations"] += out["flare_samples"]
+    phases = res.phases
+    window = (min(ph.start for ph in phases), max(ph.end for ph in phases)) if phases else None
+    a = res["a_vehicle"]
+    out["vdv_shift_mps175"] = vdv(t, a - a[0], window=window)
+    tj, j = jerk(t, a)
+    late = [ph for ph in phases if ph.name in ("SPEED", "REINST")]
+    out["peak_jerk_after_torque_phase_mps3"] = (peak_abs(tj, j, (min(ph.start for ph in late),
+                                                                 max(ph.end for ph in late)))
+                                                if late else math.nan)
+    stats = controller.stats() if hasattr(controller, "stats") else {}
+    out["solver_failures"] = int(stats.get("solver_failures", 0))
+    for k in ("step_time_median_us", "step_time_p99_us", "law_time_median_us", "law_time_p99_us"):
+        out[k] = float(stats.get(k, math.nan))
+    out["phase_timeouts"] = int(stats.get("phase_timeouts", 0))
+    trace = getattr(controller, "trace", None)
+    out["speed_tracking_rms_rads"] = _tracking_rms(controller) if trace else math.nan
+    return out
+
+
+def _tracking_rms(controller) -> float:
+    """RMS tracking error over the speed phase [rad/s]: profile minus measured oncoming slip, times ``G``.
+
+    ``G`` (input speed per unit slip) turns the slip error into input-speed units.
+    """
+    law = controller.law
+    pid = getattr(law, "pid", None)
+    if pid is None or pid.profile is None or not controller.trace:
+        return math.nan
+    tr = np.array(controller.trace)
+    ref = pid.profile.value(tr[:, 0])
+    slip = np.abs(tr[:, 1])
+    return float(np.sqrt(np.mean(((ref - slip) * pid.G) ** 2)))
+
+
+def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4, **kwargs) -> dict:
+    """Run one controller on ``scenario`` and return its metrics (those of run_shift plus the added ones).
+
+    ``kwargs`` go to :func:`make_controller`.  The returned dict also has ``controller``,
+    ``target_s``, ``wall_time_s`` and ``oncoming_locked`` / ``offgoing_released`` (the shift
+    completed: Cl1 locked, Cl3 slipping at the end).
+    """
+    ctl = make_controller(kind, scenario, duration, **kwargs)
+    run = run_shift(scenario, ctl, kind)
+    m = dict(run.metrics)
+    m.update(_extra_metrics(run, ctl))
+    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    final = _final_locked(run)
+    m.update(controller=kind, target_s=float(duration), wall_time_s=run.wall_time_s,
+             oncoming_locked=GEARBOX_PREFIX + on in final, offgoing_released=GEARBOX_PREFIX + off not in final)
+    m["_run"] = run
+    m["_controller"] = ctl
+    return m
+
+
+def _final_locked(run: ShiftRun) -> frozenset[str]:
+    """The elements locked at the end of the run (initial gear plus the recorded switches)."""
+    locked = set(_locked_elements(run.scenario.from_gear))
+    for sw in run.raw.mode_switches:
+        if sw.new == "locked":
+            locked.add(sw.element)
+        elif sw.old == "locked":
+            locked.discard(sw.element)
+    return frozenset(locked)
+
+
+# ============================================================================== cost
+@dataclass(frozen=True)
+class CostScales:
+    """Scales of :func:`shift_cost` (a value a good shift reaches, so that each term is about 1)."""
+
+    peak_jerk: float = 5.0
+    energy: float = 5000.0
+    tracking: float = 5.0
+    duration_tolerance: float = 0.2
+
+
+def shift_cost(metrics: Mapping, target: float, scales: CostScales = CostScales()) -> float:
+    """The tuning cost of one simulated shift (dimensionless), the same for PID and MPC.
+
+    .. math::
+
+        J = \\frac{\\hat j}{5\\,\\mathrm{m/s^3}} + \\frac{E}{5\\,\\mathrm{kJ}}
+          + \\frac{e_{rms}}{5\\,\\mathrm{rad/s}}
+          + \\Big(\\frac{T_{speed} - T}{0.2\\,T}\\Big)^2 + 10\\,n_{viol} + 10\\,[\\text{not completed}]
+
+    with the peak filtered jerk :math:`\\hat j` over the shift, the clutch friction energy
+    :math:`E`, the RMS input-speed tracking error :math:`e_{rms}` over the speed phase, the
+    measured speed-phase duration :math:`T_{speed}` against the target :math:`T` (20 % off
+    costs as much as a 5 m/s^3 peak), constraint violations and an incomplete shift.
+    """
+    track = metrics.get("speed_tracking_rms_rads", 0.0)
+    track = 0.0 if not math.isfinite(track) else track
+    done = metrics.get("oncoming_locked", True) and metrics.get("offgoing_released", True)
+    c = (metrics["peak_jerk_mps3"] / scales.peak_jerk + metrics["clutch_energy_J"] / scales.energy
+         + track / scales.tracking
+         + ((metrics["speed_phase_s"] - target) / (scales.duration_tolerance * target)) ** 2
+         + 10.0 * metrics.get("constraint_violations", 0) + (0.0 if done else 10.0))
+    return float(c) if math.isfinite(c) else 1e6
+
+
+# ============================================================================== experiment 2
+ROW_KEYS = ("speed_phase_s", "peak_jerk_mps3", "peak_jerk_after_torque_phase_mps3", "rms_jerk_mps3",
+            "vdv_mps175", "vdv_shift_mps175", "clutch_energy_J", "output_torque_dip_pct",
+            "constraint_violations", "solver_failures", "step_time_median_us", "step_time_p99_us")
+"""Metrics kept in the head-to-head rows (besides ``controller`` and ``target_s``)."""
+
+RATIO_KEYS = ("peak_jerk_mps3", "peak_jerk_after_torque_phase_mps3", "vdv_mps175", "vdv_shift_mps175",
+              "clutch_energy_J")
+
+
+def head_to_head(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftScenario = NOMINAL,
+                 controllers: Iterable[str] = CONTROLLERS) -> list[dict]:
+    """Experiment 2: every controller at every target speed-phase duration on ``scenario``.
+
+    Returns
+    -------
+    list of dict
+        One row per (duration, controller) with ``controller``, ``target_s``, the
+        :data:`ROW_KEYS` metrics, ``completed`` and, for the MPC rows, ``vs_PID``: the
+        ratio MPC / PID of each of :data:`RATIO_KEYS` at the same target duration; with two
+        or more durations also ``vs_PID_same_measured``: peak jerk and clutch energy over the
+        PID's, interpolated linearly to the MPC's *measured* speed-phase duration.
+
+    The tuning, the tables and what they show are in ``docs/experiments.md``.
+    """
+    rows = []
+    for d in durations:
+        block = {}
+        for kind in controllers:
+            m = evaluate(kind, scenario, d)
+            row = {"controller": kind, "target_s": float(d)}
+            row.update({k: m[k] for k in ROW_KEYS})
+            row["completed"] = bool(m["oncoming_locked"] and m["offgoing_released"])
+            block[kind] = row
+            rows.append(row)
+        pid = block.get("PID")
+        for kind in ("MPC", "MIMO MPC"):
+            if kind in block and pid is not None:
+                block[kind]["vs_PID"] = {k: block[kind][k] / pid[k] if pid[k] else math.nan for k in RATIO_KEYS}
+    pid_rows = sorted((r for r in rows if r["controller"] == "PID"), key=lambda r: r["speed_phase_s"])
+    if len(pid_rows) >= 2:
+        for r in rows:
+            if "vs_PID" in r:
+                r["vs_PID_same_measured"] = {
+                    k: r[k] / _pid_at(pid_rows, r["speed_phase_s"], k) for k in ("peak_jerk_mps3", "clutch_energy_J")}
+    return rows
+
+
+def _pid_at(pid_rows: Sequence[Mapping], duration: float, key: str) -> float:
+    """The PID's ``key`` at the measured speed-phase ``duration``: linear through its two nearest rows."""
+    ts = np.array([r["speed_phase_s"] for r in pid_rows])
+    ys = np.array([r[key] for r in pid_rows])
+    i = int(np.clip(np.searchsorted(ts, duration), 1, len(ts) - 1))
+    t0, t1, y0, y1 = ts[i - 1], ts[i], ys[i - 1], ys[i]
+    return float(y0 + (y1 - y0) * (duration - t0) / (t1 - t0)) if t1 != t0 else float(y0)
+
+
+_COLUMNS = (("controller", "controller", "{:<9s}"), ("target_s", "T [s]", "{:5.2f}"),
+            ("speed_phase_s", "speed [s]", "{:9.2f}"), ("peak_jerk_mps3", "jerk pk", "{:7.2f}"),
+            ("peak_jerk_after_torque_phase_mps3", "pk SPD+RE", "{:9.2f}"), ("rms_jerk_mps3", "jerk rms", "{:8.2f}"),
+            ("vdv_mps175", "VDV", "{:5.3f}"), ("vdv_shift_mps175", "VDV dA", "{:6.3f}"),
+            ("clutch_energy_J", "E_cl [J]", "{:8.0f}"), ("output_torque_dip_pct", "dip %", "{:5.1f}"),
+            ("constraint_violations", "viol", "{:4d}"), ("solver_failures", "fail", "{:4d}"),
+            ("step_time_median_us", "med us", "{:6.1f}"), ("step_time_p99_us", "p99 us", "{:6.1f}"))
+
+
+def format_table(rows: Sequence[Mapping], markdown: bool = False) -> str:
+    """The head-to-head rows as a text (or Markdown) table, then the MPC / PID ratios."""
+    head = [c[1] for c in _COLUMNS]
+    lines = []
+    body = []
+    for r in rows:
+        cells = []
+        for key, _, fmt in _COLUMNS:
+            v = r.get(key, math.nan)
+            if isinstance(v, float) and not math.isfinite(v):
+                cells.append("-")
+            else:
+                cells.append(fmt.format(int(v) if "d}" in fmt else v).strip() if markdown else
+                             fmt.format(int(v) if "d}" in fmt else v))
+        body.append(cells)
+    if markdown:
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|" + "|".join("---" for _ in head) + "|")
+        lines += ["| " + " | ".join(c) + " |" for c in body]
+    else:
+        widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+        lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+        lines += ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body]
+    ratio_rows = [r for r in rows if "vs_PID" in r]
+    if ratio_rows:
+        lines.append("")
+        rhead = ["controller", "T [s]", *(k for k in RATIO_KEYS)]
+        if markdown:
+            lines.append("| " + " | ".join(rhead) + " |")
+            lines.append("|" + "|".join("---" for _ in rhead) + "|")
+        else:
+            lines.append("ratio to the PID at the same target: " + ", ".join(RATIO_KEYS))
+        for r in ratio_rows:
+            vals = [f"{r['vs_PID'][k]:.2f}" for k in RATIO_KEYS]
+            cells = [r["controller"], f"{r['target_s']:.2f}", *vals]
+            lines.append("| " + " | ".join(cells) + " |" if markdown else "  ".join(cells))
+    return "\n".join(lines)
+
+
+def ratios(rows: Sequence[Mapping], kind: str = "MPC") -> dict[float, dict[str, float]]:
+    """``target -> {metric: kind / PID}`` from :func:`head_to_head` rows."""
+    return {r["target_s"]: dict(r["vs_PID"]) for r in rows if r["controller"] == kind and "vs_PID" in r}
+
+
+# ============================================================================== tuning
+TUNING_DURATIONS = (0.3, 0.4, 0.5)
+"""Target durations the tuning cost is averaged over (the head-to-head's)."""
+
+
+def tuning_cost(kind: str, scenario: ShiftScenario = NOMINAL, durations: Sequence[float] = TUNING_DURATIONS,
+                **kwargs) -> float:
+    """Mean :func:`shift_cost` of ``kind`` over ``durations`` (``kwargs`` to :func:`make_controller`)."""
+    costs = []
+    for d in durations:
+        m = evaluate(kind, scenario, d, **kwargs)
+        costs.append(shift_cost(m, d))
+    return float(np.mean(costs))
+
+
+def calibrate_landing(candidates: Sequence[float] = (0.25, 0.5, 1.0, 2.0), scenario: ShiftScenario = NOMINAL,
+                      gains: PIDGains | None = None) -> tuple[float, dict[float, float]]:
+    """The landing slip of the shared reference profile: the candidate with the lowest PID :func:`tuning_cost`.
+
+    The landing slip :math:`s_l` (the profile ends at :math:`-s_l`, so that the clutch
+    crosses zero slip and locks) belongs to the reference every closed-loop controller
+    tracks, so it is chosen once, with the baseline PID at ``gains`` (default the PID
+    defaults), and then fixed for every controller.  Returns the best and all costs.
+    """
+    costs = {}
+    for s_l in candidates:
+        settings = replace(PIDShiftSettings(), landing_slip=float(s_l))
+        costs[float(s_l)] = tuning_cost("PID", scenario, gains=gains, settings=settings)
+    best = min(costs, key=costs.get)
+    return best, costs
+
+
+def tune_pid_gains(settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL, *,
+                   n_screen: int = 16, max_evaluations: int = 80, seed: int = 0):
+    """Speed-phase PID gains by :func:`controllers.pid.tune_pid` on the mean :func:`shift_cost`.
+
+    Box (log10): ``kp`` 1-100 1/s, ``ki`` 1-3000 1/s^2, ``kd`` 0.001-0.3 (as the PID's own
+    tuning); each evaluation simulates the three target durations.
+    """
+    from controllers.pid import tune_pid
+
+    return tune_pid(lambda g: tuning_cost("PID", scenario, gains=g, settings=settings),
+                    {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3)}, n_screen=n_screen,
+                    max_evaluations=max_evaluations, seed=seed)
+
+
+MPC_BOUNDS = {"Np": (8.0, 40.0), "r_clutch": (1e-3, 10.0), "r_du_clutch": (0.05, 20.0),
+              "disturbance_noise": (1e-3, 10.0)}
+"""Log10 search box of the SISO MPC's tuning (``Np`` rounded to an integer)."""
+MIMO_BOUNDS = {**MPC_BOUNDS, "r_engine": (1e-3, 10.0), "r_du_engine": (0.05, 20.0)}
+"""Log10 search box of the MIMO MPC's tuning."""
+
+
+@dataclass(frozen=True)
+class MPCTuningResult:
+    """Outcome of :func:`tune_mpc_weights`: best tuning and cost, the screening best, evaluations."""
+
+    tuning: MPCTuning
+    cost: float
+    start_tuning: MPCTuning
+    start_cost: float
+    n_evaluations: int
+    history: tuple[tuple[MPCTuning, float], ...]
+
+
+def tune_mpc_weights(kind: str, settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL, *,
+                     gains: PIDGains | None = None, base: MPCTuning = BASE_TUNING,
+                     bounds: Mapping[str, tuple[float, float]] | None = None, n_screen: int = 16,
+                     max_evaluations: int = 80, seed: int = 0) -> MPCTuningResult:
+    """MPC weights, horizon and observer noise on the same cost and budget as :func:`tune_pid_gains`.
+
+    The procedure of :func:`controllers.pid.tune_pid` on :class:`MPCTuning` fields: a log10
+    box (:data:`MPC_BOUNDS` / :data:`MIMO_BOUNDS`), a scrambled Sobol screening of
+    ``n_screen`` points (the box centre first), then bounded adaptive Nelder-Mead from the
+    best of them until ``max_evaluations`` cost evaluations are spent.  ``q`` stays 1 (only
+    the ratios of the weights matter), ``Nc`` stays ``base.Nc``.
+    """
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+
+    if kind not in ("MPC", "MIMO MPC"):
+        raise ExperimentError(f"tune_mpc_weights tunes 'MPC' or 'MIMO MPC', found {kind!r}")
+    bounds = dict(bounds or (MIMO_BOUNDS if kind == "MIMO MPC" else MPC_BOUNDS))
+    names = list(bounds)
+    lo = np.array([math.log10(bounds[n][0]) for n in names])
+    hi = np.array([math.log10(bounds[n][1]) for n in names])
+    history: list[tuple[MPCTuning, float]] = []
+
+    def tuning_at(z: np.ndarray) -> MPCTuning:
+        values = {n: float(10.0 ** np.clip(zi, a, b)) for n, zi, a, b in zip(names, z, lo, hi, strict=True)}
+        if "Np" in values:
+            values["Np"] = max(base.Nc, round(values["Np"]))
+        return replace(base, **values)
+
+    def cost(z) -> float:
+        t = tuning_at(np.asarray(z, dtype=float))
+        try:
+            c = tuning_cost(kind, scenario, tuning=t, settings=settings, gains=gains)
+        except (ValueError, ArithmeticError, RuntimeError):
+            c = 1e6
+        history.append((t, c))
+        return c
+
+    points = [0.5 * (lo + hi)]
+    unit = qmc.Sobol(len(names), scramble=True, seed=seed).random_base2(math.ceil(math.log2(n_screen - 1)))
+    points += [lo + u * (hi - lo) for u in unit[: n_screen - 1]]
+    costs = [cost(p) for p in points]
+    k = int(np.argmin(costs))
+    simplex = np.tile(points[k], (len(names) + 1, 1))
+    for i in range(len(names)):
+        step = 0.2 * (hi[i] - lo[i])
+        simplex[i + 1, i] += step if simplex[i + 1, i] + step <= hi[i] else -step
+    minimize(cost, points[k], method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
+             options={"maxfev": max_evaluations - len(points), "xatol": 0.01, "fatol": 1e-4, "adaptive": True,
+                      "initial_simplex": simplex})
+    best_t, best_c = min(history, key=lambda item: item[1])
+    return MPCTuningResult(best_t, best_c, tuning_at(points[k]), costs[k], len(history), tuple(history))
+
+
+@dataclass(frozen=True)
+class TuningReport:
+    """Everything :func:`tune_all` found, with the wall time of each step [s]."""
+
+    landing_slip: float
+    landing_costs: dict
+    pid: object
+    mpc: MPCTuningResult
+    mimo: MPCTuningResult
+    wall_time_s: dict
+
+
+def tune_all(scenario: ShiftScenario = NOMINAL, *, max_evaluations: int = 80, n_screen: int = 16,
+             seed: int = 0) -> TuningReport:
+    """The whole tuning behind the defaults of :mod:`controllers.shift_control`, in order.
+
+    1. :func:`calibrate_landing` (4 candidates x 3 durations, PID at its previous defaults);
+    2. :func:`tune_pid_gains` with that landing slip (``max_evaluations`` cost evaluations,
+       each 3 simulated shifts);
+    3. :func:`tune_mpc_weights` for the SISO and the MIMO MPC with the same landing slip, the
+       tuned PID as fallback and the same budget.
+    """
+    import time
+
+    from controllers.pid import DEFAULT_GAINS
+
+    wall = {}
+    t0 = time.perf_counter()
+    landing, costs = calibrate_landing(scenario=scenario, gains=DEFAULT_GAINS)
+    wall["landing"] = time.perf_counter() - t0
+    settings = replace(PIDShiftSettings(), landing_slip=landing)
+    t0 = time.perf_counter()
+    pid = tune_pid_gains(settings, scenario, n_screen=n_screen, max_evaluations=max_evaluations, seed=seed)
+    wall["PID"] = time.perf_counter() - t0
+    out = {}
+    for kind in ("MPC", "MIMO MPC"):
+        t0 = time.perf_counter()
+        out[kind] = tune_mpc_weights(kind, settings, scenario, gains=pid.gains, n_screen=n_screen,
+                                     max_evaluations=max_evaluations, seed=seed)
+        wall[kind] = time.perf_counter() - t0
+    return TuningReport(landing, costs, pid, out["MPC"], out["MIMO MPC"], wall)
+
+
+# ============================================================================== experiment 1
+THESIS_WEIGHTS = ((0.001, 0.0), (1.0, 0.0), (0.9, 0.1))
+"""The thesis' MPC weights ``(q, r)``: output weight and MV weight."""
+
+
+def thesis_tuning(q: float, r: float, r_du: float = 0.1) -> MPCTuning:
+    """The thesis' MPC as an :class:`~controllers.shift_control.MPCTuning`.
+
+    :meth:`controllers.mpc.MPCSettings.thesis` horizons (``Np`` 10, ``Nc`` 3, moves in the
+    first two samples and the last held, MATLAB's default blocking), output weight ``q`` on
+    the input speed [rad/s] and MV weight ``r`` on the clutch request [N m] towards zero
+    (MATLAB's nominal MV), both unscaled; move suppression ``r_du`` (the
+    :class:`~controllers.mpc.MPCSettings` default 0.1, the thesis does not give one).  No
+    clutch feedforward: the MV is the whole request.  The engine cut, the reference, the
+    actuator model in the prediction and the observer are those of the head to head.
+    """
+    return MPCTuning(Np=10, Nc=3, q=float(q), r_clutch=float(r), r_du_clutch=float(r_du), y_scale=1.0, u_scale=1.0,
+                     du_max_clutch=1e4, feedforward=False, geometric_blocks=False)
+
+
+def thesis_reproduction(weights: Sequence[tuple[float, float]] = THESIS_WEIGHTS,
+                        scenario: ShiftScenario = NOMINAL, duration: float = 0.4,
+                        settings: PIDShiftSettings | None = None, with_feedforward: bool = True) -> list[dict]:
+    """Experiment 1: the thesis' MPC (:func:`thesis_tuning`) on the 3 -> 4 shift, one row per ``(q, r)``.
+
+    With ``with_feedforward`` each weight pair is also run around the clutch feedforward
+    (the head-to-head formulation, same horizons and weights): what the feedforward alone
+    changes.  Rows carry ``q``, ``r``, ``feedforward`` and the :data:`ROW_KEYS` metrics plus
+    ``speed_tracking_rms_rads`` and ``completed``.
+    """
+    rows = []
+    for q, r in weights:
+        for ff in ((False, True) if with_feedforward else (False,)):
+            tuning = replace(thesis_tuning(q, r), feedforward=ff)
+            if ff:
+                tuning = replace(tuning, u_scale=1.0)
+            m = evaluate("MPC", scenario, duration, tuning=tuning, settings=settings)
+            row = {"controller": "MPC thesis", "q": q, "r": r, "feedforward": ff, "target_s": float(duration)}
+            row.update({k: m[k] for k in (*ROW_KEYS, "speed_tracking_rms_rads", "phase_timeouts")})
+            row["completed"] = bool(m["oncoming_locked"] and m["offgoing_released"])
+            rows.append(row)
+    return rows
+
+
+# ============================================================================== robustness
+def robustness(frictions: Sequence[str] = ("stribeck", "viscous"), duration: float = 0.4,
+               controllers: Iterable[str] = CONTROLLERS) -> list[dict]:
+    """The nominal tunings on plants with another clutch friction law (a model error none was tuned for).
+
+    One row per friction law and controller with the :data:`ROW_KEYS` metrics,
+    ``speed_tracking_rms_rads``, ``completed`` and ``error`` (the message when the plant
+    integration failed, else ``""``).
+    """
+    rows = []
+    for friction in frictions:
+        scenario = ShiftScenario(friction=friction)
+        for kind in controllers:
+            row = {"controller": kind, "friction": friction, "target_s": float(duration), "error": ""}
+            try:
+                m = evaluate(kind, scenario, duration)
+            except (RuntimeError, ValueError, ArithmeticError) as exc:
+                row["error"] = f"{type(exc).__name__}: {exc}"
+                rows.append(row)
+                continue
+            row.update({k: m[k] for k in (*ROW_KEYS, "speed_tracking_rms_rads", "phase_timeouts")})
+            row["completed"] = bool(m["oncoming_locked"] and m["offgoing_released"])
+            rows.append(row)
+    return rows
+
+
+def machine_note() -> str:
+    """``"<cpu count> cores, load average a, b, c, python x.y"`` for the results' header."""
+    import os
+
+    try:
+        load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        load = "n/a"
+    return f"{os.cpu_count()} cores, load average {load}, python {platform.python_version()}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bondshift.experiments [--tune] [--markdown]``: print the experiments' tables."""
+    import argparse
+    import datetime
+
+    ap = argparse.ArgumentParser(prog="python -m bondshift.experiments", description=main.__doc__)
+    ap.add_argument("--tune", action="store_true", help="rerun the tuning (about 2 minutes) and print it")
+    ap.add_argument("--markdown", action="store_true", help="Markdown tables")
+    args = ap.parse_args(argv)
+    print(f"{datetime.date.today().isoformat()}, {machine_note()}")
+    if args.tune:
+        rep = tune_all()
+        print(f"landing slip {rep.landing_slip} (costs {rep.landing_costs})")
+        print(f"PID {rep.pid.gains} cost {rep.pid.cost:.4f} ({rep.pid.n_evaluations} evaluations)")
+        print(f"MPC {rep.mpc.tuning} cost {rep.mpc.cost:.4f}")
+        print(f"MIMO MPC {rep.mimo.tuning} cost {rep.mimo.cost:.4f}")
+        print(f"wall times {rep.wall_time_s}")
+    rows = head_to_head()
+    print(format_table(rows, markdown=args.markdown))
+    for r in rows:
+        if "vs_PID_same_measured" in r:
+            v = r["vs_PID_same_measured"]
+            print(f"{r['controller']} {r['target_s']:.2f}: vs PID at the same measured duration: peak jerk "
+                  f"{v['peak_jerk_mps3']:.2f}, clutch energy {v['clutch_energy_J']:.2f}")
+    print()
+    for r in thesis_reproduction():
+        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
+    print()
+    for r in robustness():
+        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
+    print(machine_note())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

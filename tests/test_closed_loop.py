@@ -1,0 +1,219 @@
+"""Closed-loop shift control on the hybrid powertrain: PID, MPC and MIMO MPC speed phases.
+
+Every run is the nominal 3 -> 4 power-on upshift of :class:`bondshift.scenarios.ShiftScenario`
+(full powertrain, hydraulic actuators, Coulomb friction) under the controllers of
+:mod:`controllers.shift_control` as :func:`bondshift.experiments.make_controller` builds
+them with their tuned defaults.  The head-to-head assertions are what was measured
+(docs/experiments.md), with margins: they fail if a change makes the MPC lose what it has
+or the PID gain what it lacks, not only on crashes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bondshift.experiments import (
+    ExperimentError,
+    evaluate,
+    format_table,
+    head_to_head,
+    make_controller,
+    plan_for,
+    shift_cost,
+)
+from bondshift.scenarios import ShiftScenario, run_shift
+from controllers.mpc import DisturbanceObserver
+from controllers.qp import QPResult, QPStatus
+from controllers.shift_control import (
+    MPCSpeedLaw,
+    MPCTuning,
+    PIDSpeedLaw,
+    ShiftControlError,
+    ShiftController,
+    speed_phase_model,
+    step_time_stats,
+)
+from controllers.strategy import plan_shift
+
+CLOSED = ("PID", "MPC", "MIMO MPC")
+TARGET = 0.4
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {kind: evaluate(kind, duration=TARGET) for kind in ("ramp", *CLOSED)}
+
+
+@pytest.fixture(scope="module")
+def durations():
+    """PID and MPC at the two other target durations."""
+    return {(kind, d): evaluate(kind, duration=d) for kind in ("PID", "MPC") for d in (0.3, 0.5)}
+
+
+# ============================================================================ the shift
+@pytest.mark.parametrize("kind", CLOSED)
+def test_the_shift_completes(runs, kind):
+    m = runs[kind]
+    assert m["oncoming_locked"] and m["offgoing_released"]
+    switches = [(s.element, s.new) for s in m["_run"].raw.mode_switches]
+    assert switches == [("gearbox.Cl3", "slipping"), ("gearbox.Cl1", "locked")]  # no chatter, no re-lock
+    assert [p.name for p in m["_run"].results.phases] == ["PREP", "TORQUE", "SPEED", "REINST"]
+    assert m["phase_timeouts"] == 0
+    # engine speed ends at the 4th-gear speed
+    w = m["_run"].results["w_engine_rpm"]
+    v = m["_run"].results["v_kmh"]
+    assert w[-1] / v[-1] == pytest.approx(w[0] / v[0] * 1.1794415940773026 / 1.7105300554213443, rel=2e-3)
+
+
+@pytest.mark.parametrize("kind", CLOSED)
+def test_no_constraint_violations(runs, kind):
+    m = runs[kind]
+    assert m["constraint_violations"] == 0 and m["flare_samples"] == 0
+    r = m["_run"].results
+    assert np.all(r["tau_int"] >= 0) and np.all(r["tau_int"] <= 0.8 * 250.0 + 1e-9)
+    assert np.all(r["cap_Cl1"] >= 0) and np.all(r["cap_Cl1"] <= 741.0)
+
+
+@pytest.mark.parametrize("kind", CLOSED)
+def test_speed_phase_near_the_target(runs, kind):
+    assert abs(runs[kind]["speed_phase_s"] - TARGET) <= 0.3 * TARGET
+
+
+@pytest.mark.parametrize("d", [0.3, 0.5])
+@pytest.mark.parametrize("kind", ["PID", "MPC"])
+def test_speed_phase_follows_the_target(durations, kind, d):
+    m = durations[kind, d]
+    assert m["oncoming_locked"] and m["offgoing_released"]
+    assert m["constraint_violations"] == 0
+    assert abs(m["speed_phase_s"] - d) <= 0.3 * d
+
+
+def test_speed_phase_lengthens_with_the_target(runs, durations):
+    for kind in ("PID", "MPC"):
+        t = [durations[kind, 0.3]["speed_phase_s"], runs[kind]["speed_phase_s"], durations[kind, 0.5]["speed_phase_s"]]
+        assert t[0] < t[1] < t[2]
+
+
+# ============================================================================ MPC bookkeeping
+@pytest.mark.parametrize("kind", ["MPC", "MIMO MPC"])
+def test_mpc_solver_failures_are_counted_and_zero_nominally(runs, kind):
+    m = runs[kind]
+    stats = m["_controller"].stats()
+    assert m["solver_failures"] == 0 == stats["solver_failures"] == m["_controller"].solver_failures
+    assert stats["speed_phase_samples"] > 20  # the MPC ran through the speed phase
+
+
+@pytest.mark.parametrize("kind", ["PID", "MPC", "MIMO MPC"])
+def test_step_time_statistics(runs, kind):
+    m = runs[kind]
+    med, p99 = m["step_time_median_us"], m["step_time_p99_us"]
+    assert math.isfinite(med) and math.isfinite(p99) and 0 < med <= p99
+    assert med < 5000  # microseconds: a loose bound, the machine may be loaded
+    assert m["_controller"].step_time_median_us == med and m["_controller"].step_time_p99_us == p99
+    if kind != "PID":
+        assert m["law_time_median_us"] >= med
+    assert math.isnan(runs["ramp"]["step_time_median_us"])
+
+
+def test_step_time_stats_helper():
+    assert step_time_stats([1e-6, 2e-6, 3e-6]) == pytest.approx((2.0, 2.98))
+    assert all(math.isnan(x) for x in step_time_stats([]))
+
+
+def test_a_failing_solver_hands_every_sample_to_the_pid(runs):
+    """With every QP failing, the MPC controller is the PID: same shift, every sample counted."""
+    sc = ShiftScenario()
+    ctl = make_controller("MPC", sc, TARGET)
+    law = ctl.law
+    law.mpc.fallback = None
+    law.mpc.solver.solve_prepared = lambda: QPResult(None, QPStatus.NUMERICAL, 0, 0.0, "test", "forced failure")
+    run = run_shift(sc, ctl, "MPC, failing solver")
+    stats = ctl.stats()
+    assert stats["solver_failures"] == stats["speed_phase_samples"] > 20
+    pid = runs["PID"]
+    for key in ("speed_phase_s", "peak_jerk_mps3", "clutch_energy_J", "output_torque_dip_pct"):
+        assert run.metrics[key] == pytest.approx(pid[key], rel=1e-6), key
+
+
+# ============================================================================ head to head
+def test_head_to_head_at_0_4_s():
+    """What was measured at 0.4 s (docs/experiments.md): the MPC ties the PID, the MIMO MPC saves a little heat.
+
+    * both closed loops have their peak jerk in the torque phase (the handover ramps every
+      controller shares), 4.3 m/s^3, against 28 m/s^3 for the ramps;
+    * the MPC's peak jerk and clutch energy are within a few percent of the PID's (not the
+      30 % / 20 % the issue targets);
+    * the MIMO MPC dissipates about 3.5 % less clutch heat than the PID at the same target.
+    """
+    rows = {r["controller"]: r for r in head_to_head((TARGET,))}
+    ramp, pid, mpc, mimo = (rows[k] for k in ("ramp", "PID", "MPC", "MIMO MPC"))
+    for r in (pid, mpc, mimo):
+        assert r["completed"] and r["constraint_violations"] == 0
+        assert r["peak_jerk_mps3"] < 0.25 * ramp["peak_jerk_mps3"]
+    for r in (pid, mpc):
+        assert r["peak_jerk_after_torque_phase_mps3"] < r["peak_jerk_mps3"]  # the peak is in the shared phases
+    assert mpc["peak_jerk_mps3"] <= 1.05 * pid["peak_jerk_mps3"]
+    assert mpc["vs_PID"]["clutch_energy_J"] == pytest.approx(1.0, abs=0.03)
+    assert mimo["vs_PID"]["clutch_energy_J"] < 0.99
+    assert mpc["solver_failures"] == mimo["solver_failures"] == 0
+    table = format_table(list(rows.values()))
+    assert "MIMO MPC" in table and "ratio to the PID" in table
+    assert "| MPC |" in format_table(list(rows.values()), markdown=True)
+
+
+def test_the_mimo_mpc_keeps_the_speed_phase_under_a_friction_model_error():
+    """Stribeck friction in the plant (tuned on Coulomb): the MIMO MPC still meets the target, the PID does not."""
+    sc = ShiftScenario(friction="stribeck")
+    pid, mimo = evaluate("PID", sc, TARGET), evaluate("MIMO MPC", sc, TARGET)
+    assert mimo["oncoming_locked"] and mimo["constraint_violations"] == 0 and mimo["solver_failures"] == 0
+    assert abs(mimo["speed_phase_s"] - TARGET) <= 0.3 * TARGET
+    assert pid["speed_phase_s"] > 1.5 * TARGET
+    assert mimo["clutch_energy_J"] < 0.9 * pid["clutch_energy_J"]
+
+
+def test_shift_cost_penalises_what_it_documents():
+    base = {"peak_jerk_mps3": 5.0, "clutch_energy_J": 5000.0, "speed_tracking_rms_rads": 5.0, "speed_phase_s": 0.4}
+    assert shift_cost(base, 0.4) == pytest.approx(3.0)
+    assert shift_cost({**base, "speed_phase_s": 0.48}, 0.4) == pytest.approx(4.0)
+    assert shift_cost({**base, "constraint_violations": 1}, 0.4) == pytest.approx(13.0)
+    assert shift_cost({**base, "oncoming_locked": False}, 0.4) == pytest.approx(13.0)
+
+
+# ============================================================================ model and errors
+def test_the_prediction_model():
+    m1, m2 = speed_phase_model(), speed_phase_model(mimo=True)
+    assert speed_phase_model() is m1  # built once
+    assert m1.state_names == ("w_R3", "w_C2") and m1.output_names == ("w_R3", "w_R2")
+    assert m1.mv_names == ("dtau_Cl1",) and m2.mv_names == ("dtau_Cl1", "dtau_in")
+    assert m1.md_names == ("tau_Cl3", "tau_in", "tau_out", "ff(tau_Cl1)")
+    # the feedforward capacity acts through the clutch's own column; the engine MV through tau_in's
+    assert np.allclose(m1.B_md[:, 3], m1.B[:, 0])
+    assert np.allclose(m2.B[:, 1], m2.B_md[:, 1])
+    assert m1.actuators[0] is not None and m2.actuators[1] is None
+    # the clutch decelerates the input, the engine accelerates it
+    assert m1.B[0, 0] < 0 < m2.B[0, 1]
+    DisturbanceObserver(m1)  # detectable with w_R3 and w_R2 measured
+
+
+def test_bad_set_ups():
+    downshift = plan_shift("4", "3", 250.0, 150.0)
+    law = PIDSpeedLaw(plan_for(ShiftScenario()), 0.4)
+    with pytest.raises(ShiftControlError, match="power-on upshifts"):
+        ShiftController(downshift, law)
+    with pytest.raises(ShiftControlError, match="3->4 speed phase"):
+        MPCSpeedLaw(plan_shift("2", "3", 250.0, 150.0), 0.4)
+    with pytest.raises(ShiftControlError, match="Nc = 5 exceeds Np = 3"):
+        MPCTuning(Np=3, Nc=5)
+    with pytest.raises(ShiftControlError, match="r_clutch must be non-negative"):
+        MPCTuning(r_clutch=-1.0)
+    with pytest.raises(ShiftControlError, match="feedforward must be True or False"):
+        MPCTuning(feedforward=1)
+    with pytest.raises(ShiftControlError, match="law must have"):
+        ShiftController(plan_for(ShiftScenario()), object())
+    with pytest.raises(ExperimentError, match="unknown controller"):
+        make_controller("LQR")
+    with pytest.raises(ExperimentError, match="positive"):
+        make_controller("PID", duration=0.0)
