@@ -30,9 +30,13 @@ from .scenarios import (
 __all__ = ["CONTROLLERS", "Comparison", "compare", "make_controller", "pid_controller"]
 
 
-def pid_controller(scenario: ShiftScenario, pedal: float):
-    """The tuned PID shift controller (:class:`controllers.pid.PIDShiftController`) for the scenario."""
-    from controllers.pid import PIDShiftController
+def pid_controller(scenario: ShiftScenario, pedal: float, *, gains=None, settings=None):
+    """The PID shift controller (:class:`controllers.pid.PIDShiftController`) for the scenario.
+
+    ``gains`` (:class:`controllers.pid.PIDGains`) and ``settings``
+    (:class:`controllers.pid.PIDShiftSettings`) default to the ones tuned over 13 shifts.
+    """
+    from controllers.pid import DEFAULT_GAINS, PIDShiftController, PIDShiftSettings
     from controllers.strategy import plan_shift
     from gearbox_models.vehicle_parameters import rpm
 
@@ -50,7 +54,8 @@ def pid_controller(scenario: ShiftScenario, pedal: float):
     engaged = plan.staying | {plan.oncoming, plan.offgoing}
     limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
     return PIDShiftController(
-        plan, dt=scenario.dt, element_prefix=GEARBOX_PREFIX, inputs={"pedal": pedal, "grade": scenario.grade},
+        plan, dt=scenario.dt, gains=gains or DEFAULT_GAINS, settings=settings or PIDShiftSettings(),
+        element_prefix=GEARBOX_PREFIX, inputs={"pedal": pedal, "grade": scenario.grade},
         capacity_limit=limits, held={LOCKUP: LOCKUP_CAPACITY}, input_speed_signal="f(turbine)",
     )
 

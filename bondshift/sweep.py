@@ -487,31 +487,13 @@ def _pid_controller(scenario, pedal: float, settings: Mapping[str, float]):
     """:func:`bondshift.compare.pid_controller` with gains and settings replaced."""
     from dataclasses import replace
 
-    from controllers.pid import DEFAULT_GAINS, PIDShiftController, PIDShiftSettings
-    from controllers.strategy import plan_shift
-    from gearbox_models.vehicle_parameters import rpm
+    from controllers.pid import DEFAULT_GAINS, PIDShiftSettings
 
-    from .compare import _output_acceleration
-    from .scenarios import GEARBOX_PREFIX, LOCKUP, LOCKUP_CAPACITY, _pack, gear_numbers
+    from .compare import pid_controller
 
     gains = replace(DEFAULT_GAINS, **{k: v for k, v in settings.items() if k in ("kp", "ki", "kd")})
     shift_settings = PIDShiftSettings(**{k: v for k, v in settings.items() if k not in ("kp", "ki", "kd")})
-    p = scenario.params
-    w_in = rpm(scenario.engine_speed_rpm)
-    ratio_old, _ = gear_numbers(scenario.from_gear, p)
-    ratio_new, _ = gear_numbers(scenario.to_gear, p)
-    plan = plan_shift(
-        scenario.from_gear, scenario.to_gear, scenario.engine_torque, w_in / ratio_old, params=p.gearbox,
-        external_input_inertia=p.engine_pump_inertia + p.turbine_inertia,
-        output_acceleration=_output_acceleration(scenario, ratio_new),
-    )
-    engaged = plan.staying | {plan.oncoming, plan.offgoing}
-    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
-    return PIDShiftController(
-        plan, dt=scenario.dt, gains=gains, settings=shift_settings, element_prefix=GEARBOX_PREFIX,
-        inputs={"pedal": pedal, "grade": scenario.grade}, capacity_limit=limits, held={LOCKUP: LOCKUP_CAPACITY},
-        input_speed_signal="f(turbine)",
-    )
+    return pid_controller(scenario, pedal, gains=gains, settings=shift_settings)
 
 
 def _scenario(inputs: Mapping[str, Any]):
