@@ -274,8 +274,18 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
         vehicle_acceleration="a_vehicle",
         output_torque="tau_shaft",
         clutch_elements=tuple(e.removeprefix(GEARBOX_PREFIX) for e in plant.elements if e != LOCKUP),
+        bounds=_bounds(scenario, plant),
     ).as_dict()
     return ShiftRun(scenario, results, metrics, raw, wall)
+
+
+def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[float, float]]:
+    """Limits the controller must respect: each clutch capacity within 0 .. its pack's maximum [N m],
+    the torque intervention within 0 .. the engine torque [N m]."""
+    out = {f"cap_{e.removeprefix(GEARBOX_PREFIX)}": (0.0, _pack(e).max_dynamic_torque * (1 + 1e-9))
+           for e in plant.elements if e != LOCKUP}
+    out["tau_int"] = (0.0, scenario.engine_torque)
+    return out
 
 
 def _tidy(raw: SimulationOutput, scenario: ShiftScenario, controller, name: str, plant: HybridPlant) -> Results:

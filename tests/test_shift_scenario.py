@@ -103,3 +103,21 @@ def test_friction_model_with_missing_parameters():
 
     with pytest.raises(FrictionModelError, match="stribeck"):
         friction_model("stribeck", use_defaults=False)
+
+
+def test_constraint_violations_are_counted():
+    """A controller asking an ideal actuator for more than the clutch's capacity is flagged."""
+    from bondshift.scenarios import initial_state, ramp_controller
+    from simulator import Command
+
+    sc = ShiftScenario(duration=1.0, hydraulic=False)
+    _, pedal = initial_state(build_plant(), sc)
+    inner = ramp_controller(sc, pedal)
+
+    def greedy(meas):
+        cmd = inner(meas)
+        return Command(cmd.inputs, {**cmd.capacity, "gearbox.Cl1": 2000.0})
+
+    greedy.log = inner.log
+    run = run_shift(sc, greedy, name="greedy")
+    assert run.metrics["constraint_violations"] > 0
