@@ -188,7 +188,6 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
         input_inertia=inertia,
         input_torque=scenario.engine_torque,
         speed_drop=drop,
-        slip_signal=f"f({GEARBOX_PREFIX + on})",
         inputs={"pedal": pedal, "grade": scenario.grade},
         capacity_limit=limits,
         settings=settings,

@@ -83,8 +83,6 @@ class RampShiftController:
         Input (turbine) torque before the shift [N m].
     speed_drop
         Input-speed change from the old to the new gear at the shift point [rad/s].
-    slip_signal
-        Measurement name of the oncoming clutch's slip.
     inputs
         External inputs held during the shift (e.g. ``{"pedal": 0.7}``); the intervention
         is written to ``intervention_input``.
@@ -102,7 +100,6 @@ class RampShiftController:
         input_inertia: float,
         input_torque: float,
         speed_drop: float,
-        slip_signal: str,
         inputs: Mapping[str, float] | None = None,
         intervention_input: str = "tau_int",
         capacity_limit: Mapping[str, float] | None = None,
@@ -113,7 +110,6 @@ class RampShiftController:
         self.off_static = offgoing_static * input_torque
         self.inertia_torque = input_inertia * abs(speed_drop) / settings.t_speed
         self.input_torque = input_torque
-        self.slip_signal = slip_signal
         self.inputs = dict(inputs or {})
         self.intervention_input = intervention_input
         self.limit = dict(capacity_limit or {})

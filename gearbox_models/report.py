@@ -14,10 +14,15 @@ from .shift_table import GEARS, SHIFT_TABLE, analyse_gear
 __all__ = ["seven_speed_report", "seven_speed_summary"]
 
 
-def seven_speed_summary(params: GearboxParameters = DEFAULT_GEARBOX) -> dict:
-    """Everything the report shows, JSON-ready (expressions as text)."""
+def _model_and_slip_map():
+    """The all-slipping model and its slip-speed map ``U`` (rows: :func:`slip_speed_names`)."""
     model = default_gearbox().derive()
-    U = sp.Matrix(slip_speed_outputs(model)).jacobian(model.states)
+    return model, sp.Matrix(slip_speed_outputs(model)).jacobian(model.states)
+
+
+def seven_speed_summary(params: GearboxParameters = DEFAULT_GEARBOX, _derived=None) -> dict:
+    """Everything the report shows, JSON-ready (expressions as text)."""
+    model, U = _derived or _model_and_slip_map()
     sub = params.substitutions()
     gears = []
     for g in GEARS:
@@ -55,11 +60,10 @@ def _rows(m: sp.Matrix) -> list[list[str]]:
 def seven_speed_report(*, latex: bool = False, as_json: bool = False,
                        params: GearboxParameters = DEFAULT_GEARBOX) -> str:
     """The report as plain text, LaTeX (matrices) or JSON."""
-    s = seven_speed_summary(params)
+    model, U = derived = _model_and_slip_map()
+    s = seven_speed_summary(params, derived)
     if as_json:
         return json.dumps(s, indent=2)
-    model = default_gearbox().derive()
-    U = sp.Matrix(slip_speed_outputs(model)).jacobian(model.states)
     lines = [f"7-speed gearbox (thesis), all six shift elements slipping: A dx/dt = B tau, x = {s['states']}"]
     lines.append(f"tau = {s['inputs']}")
     lines.append("causality of the inertias:")

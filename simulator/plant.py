@@ -236,7 +236,6 @@ class ModePlant:
         self.guards = ca.Function("guards", [x, u_ext, cap, sigma], [ca.vertcat(*guards)])
         self.output_names = names
         self.output_index = index
-        self.powers = ca.Function("powers", [x, u_ext, cap, sigma], [power])
         self.derivative = ca.Function("xdot", [x, u_ext, cap, sigma], [xdot], ["x", "u", "cap", "sigma"], ["xdot"])
         self._integrator(x, u_ext, cap, sigma, xdot, power)
 
