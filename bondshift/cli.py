@@ -16,7 +16,8 @@ from .models import available_models, load_model
 
 app = typer.Typer(
     name="bondshift",
-    help="Bond graphs to gear-shift controllers: derive, generate code, simulate and control.",
+    help="Bond graphs to gear-shift controllers: derive, generate code, simulate and control.\n\n"
+    "Example: ``bondshift demo``, then ``bondshift compare --scenario examples/scenario-3-4.toml``",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -54,14 +55,6 @@ def demo() -> None:
     run_demo()
 
 
-def _scenario(from_gear: str, to_gear: str, speed_rpm: float, torque: float, friction: str, dt: float,
-              duration: float):
-    from .scenarios import ShiftScenario
-
-    return ShiftScenario(from_gear=from_gear, to_gear=to_gear, engine_speed_rpm=speed_rpm, engine_torque=torque,
-                         friction=friction, dt=dt, duration=duration)
-
-
 _FROM = typer.Option("--from", help="Gear before the shift.")
 _TO = typer.Option("--to", help="Gear after the shift.")
 _SPEED = typer.Option("--speed", help="Engine speed before the shift [rpm].")
@@ -70,12 +63,17 @@ _FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, s
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
 _OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics.")
-_JSON = typer.Option("--json", help="Print the metrics as JSON.")
+_JSON = typer.Option("--json", help="Print the metrics.json document on stdout (nothing else; no progress bar).")
+_SCENARIO = typer.Option("--scenario", help="Scenario file (.toml, .yaml or .json): operating point, controllers "
+                         "and their settings. Options given on the command line override the file.")
 
 
 @app.command()
 def simulate(
-    controller: Annotated[str, typer.Option("--controller", "-c", help="ramp, pid, mpc or mimo_mpc.")] = "pid",
+    ctx: typer.Context,
+    controller: Annotated[
+        str, typer.Option("--controller", "-c", help="ramp, pid, mpc, mimo_mpc or pid_multi.")
+    ] = "pid",
     from_gear: Annotated[str, _FROM] = "3",
     to_gear: Annotated[str, _TO] = "4",
     speed: Annotated[float, _SPEED] = 2500.0,
@@ -83,18 +81,24 @@ def simulate(
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,
+    scenario: Annotated[str | None, _SCENARIO] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[bool, _JSON] = False,
 ) -> None:
     """Simulate one power-on upshift with one controller and write its diagram and metrics.
 
-    Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``
+    Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``,
+    ``bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json``
     """
-    _run_comparison([controller], _scenario(from_gear, to_gear, speed, torque, friction, dt, duration), out, as_json)
+    from .shift_command import run_shift_command
+
+    run_shift_command(ctx, [controller], controller_param="controller", scenario_path=scenario, out=out,
+                      as_json=as_json, single=True)
 
 
 @app.command()
 def compare(
+    ctx: typer.Context,
     controllers: Annotated[str, typer.Option("--controllers", help="Comma-separated controller names.")] = "ramp,pid",
     from_gear: Annotated[str, _FROM] = "3",
     to_gear: Annotated[str, _TO] = "4",
@@ -103,29 +107,19 @@ def compare(
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,
+    scenario: Annotated[str | None, _SCENARIO] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[bool, _JSON] = False,
 ) -> None:
     """Compare controllers on one shift: a metrics table, diagrams and an overlay.
 
-    Example: ``bondshift compare --controllers ramp,pid --speed 3000``
+    Examples: ``bondshift compare --controllers ramp,pid --speed 3000``,
+    ``bondshift compare --scenario examples/scenario-3-4.toml --json > metrics.json``
     """
+    from .shift_command import run_shift_command
+
     names = [c.strip() for c in controllers.split(",") if c.strip()]
-    _run_comparison(names, _scenario(from_gear, to_gear, speed, torque, friction, dt, duration), out, as_json)
-
-
-def _run_comparison(names, scenario, out, as_json) -> None:
-    import json
-
-    from .compare import compare as run_compare
-
-    progress = None if as_json else (lambda n: typer.echo(f"simulating {n} ..."))
-    result = run_compare(scenario, names, out, progress=progress)
-    if as_json:
-        typer.echo(json.dumps({n: r.metrics for n, r in result.runs.items()}, indent=2, default=float))
-        return
-    typer.echo(result.table())
-    typer.echo(f"wrote {len(result.files)} files to {out}/")
+    run_shift_command(ctx, names, controller_param="controllers", scenario_path=scenario, out=out, as_json=as_json)
 
 
 @app.command()
@@ -188,9 +182,20 @@ _mount_sweeps()
 
 
 @app.command("models")
-def list_models() -> None:
-    """List the models that `derive` knows."""
-    for name, doc in available_models().items():
+def list_models(
+    as_json: Annotated[bool, typer.Option("--json", help="Print {name: description} as JSON.")] = False,
+) -> None:
+    """List the models that `derive` and `draw` know.
+
+    Examples: ``bondshift models``, ``bondshift models --json``
+    """
+    models = available_models()
+    if as_json:
+        import json
+
+        typer.echo(json.dumps(models, indent=2))
+        return
+    for name, doc in models.items():
         typer.echo(f"{name:24s} {doc}")
 
 
@@ -198,6 +203,13 @@ def one_line(exc: BaseException) -> str:
     """``Type: message`` on one line (multi-problem errors joined with ';')."""
     message = exc.one_line() if hasattr(exc, "one_line") else " ".join(str(exc).split())
     return f"{type(exc).__name__}: {message}"
+
+
+def _usage_line(exc: BaseException) -> str:
+    """A usage error of the CLI framework as one line, with where to find help."""
+    message = " ".join(exc.format_message().split())
+    ctx = getattr(exc, "ctx", None)
+    return f"{message} (see '{ctx.command_path} --help')" if ctx is not None else message
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,8 +223,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # one readable line, never a traceback (unless --debug)
         if _state["debug"] or "--debug" in (argv if argv is not None else sys.argv):
             raise
-        if hasattr(exc, "show") and hasattr(exc, "exit_code"):  # the CLI framework's usage errors
+        if type(exc).__name__ == "NoArgsIsHelpError":  # a bare command: its help
             exc.show()
+            return exc.exit_code
+        if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):  # the CLI framework's usage errors
+            typer.echo(f"error: {_usage_line(exc)}", err=True)
             return exc.exit_code
         if type(exc).__name__ == "Abort":
             return 130

@@ -5,14 +5,26 @@ nothing, and writes into ``out_dir``: one shift diagram per controller and an ov
 and SVG), ``metrics.csv`` (one row per controller) and ``metrics.json`` (validated against
 ``bondshift/schemas/metrics.schema.json``).  Controllers are made by name through
 :data:`CONTROLLERS`; each factory gets the scenario and the pedal of its operating point.
+:func:`make_controller` also takes settings (:data:`CONTROLLER_SETTINGS`: PID gains, the
+ramp's timing, MPC weights, ...), checked by :func:`check_settings`.
+
+The runs' results carry the target of the speed phase: for the closed-loop controllers the
+oncoming slip their speed-phase law tracks (its minimum-jerk profile), as the signal
+``w_<oncoming>_target`` [rad/s], NaN outside the speed phase (:func:`speed_phase_target`);
+the shift diagrams draw it dashed, labelled "target".
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
 
 from .scenarios import (
     GEARBOX_PREFIX,
@@ -27,7 +39,21 @@ from .scenarios import (
     run_shift,
 )
 
-__all__ = ["CONTROLLERS", "Comparison", "compare", "make_controller", "pid_controller"]
+__all__ = [
+    "CONTROLLERS",
+    "CONTROLLER_SETTINGS",
+    "TARGET_SIGNAL",
+    "Comparison",
+    "ControllerSettingsError",
+    "Progress",
+    "UnknownControllerError",
+    "check_settings",
+    "compare",
+    "make_controller",
+    "pid_controller",
+    "settings_objects",
+    "speed_phase_target",
+]
 
 
 def pid_controller(scenario: ShiftScenario, pedal: float, *, gains=None, settings=None):
@@ -67,15 +93,168 @@ def _output_acceleration(scenario: ShiftScenario, ratio_new: float) -> float:
     return scenario.engine_torque * ratio_new / vehicle_inertia_at_output
 
 
+class ControllerSettingsError(ValueError):
+    """Settings a controller does not take, or of the wrong type or range.
+
+    Attributes
+    ----------
+    controller : str
+        The controller's name.
+    key : str or None
+        The offending setting (None when the settings as a whole are rejected, e.g. a range
+        check of the settings dataclass).
+    allowed : tuple of str
+        The settings the controller takes (empty when irrelevant).
+    """
+
+    def __init__(self, controller: str, message: str, key: str | None = None, allowed: Iterable[str] = ()) -> None:
+        super().__init__(message)
+        self.controller, self.key, self.allowed = controller, key, tuple(allowed)
+
+
+class UnknownControllerError(ControllerSettingsError):
+    """A controller name that is not in :data:`CONTROLLERS` (``allowed`` lists them)."""
+
+
+def _field_types(cls: type) -> dict[str, type]:
+    """Field name -> ``float``, ``int`` or ``bool`` of a settings dataclass (from its defaults; none: float)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        d = f.default
+        out[f.name] = bool if isinstance(d, bool) else int if isinstance(d, int) else float
+    return out
+
+
+def _setting_groups() -> dict[str, dict[str, type]]:
+    from controllers.pid import PIDGains, PIDShiftSettings
+    from controllers.ramps import RampSettings
+    from controllers.shift_control import MPCTuning
+
+    return {"ramp": _field_types(RampSettings), "gains": _field_types(PIDGains),
+            "shift": _field_types(PIDShiftSettings), "mpc": _field_types(MPCTuning)}
+
+
+_GROUPS = _setting_groups()
+_CONTROLLER_GROUPS = {"ramp": ("ramp",), "pid": ("gains", "shift"), "mpc": ("mpc", "gains", "shift"),
+                      "mimo_mpc": ("mpc", "gains", "shift"), "pid_multi": ("gains", "shift")}
+
+CONTROLLER_SETTINGS: dict[str, dict[str, type]] = {
+    name: {k: t for g in groups for k, t in _GROUPS[g].items()} for name, groups in _CONTROLLER_GROUPS.items()
+}
+"""Controller name -> setting -> type (``float``, ``int`` or ``bool``) that :func:`make_controller` takes.
+
+* ``ramp``: :class:`controllers.ramps.RampSettings` (``t_speed`` is the speed-phase time).
+* ``pid``, ``pid_multi``: :class:`controllers.pid.PIDGains` (``kp``, ``ki``, ``kd``, ``tf``) and
+  :class:`controllers.pid.PIDShiftSettings` (``speed_time`` is the target speed-phase duration).
+* ``mpc``, ``mimo_mpc``: :class:`controllers.shift_control.MPCTuning` (``Np``, ``Nc``, ``q``,
+  ``r_clutch``, ...), plus the gains of the fallback PID and the shared shift settings.
+
+Settings left out keep the controller's tuned defaults.
+"""
+
+
+def _type_name(kind: type) -> str:
+    return {float: "a number", int: "an integer", bool: "true or false"}[kind]
+
+
+def _checked_value(name: str, key: str, value: Any, kind: type) -> Any:
+    if kind is bool:
+        ok = isinstance(value, bool)
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok:
+        raise ControllerSettingsError(name, f"{name} setting {key!r} must be {_type_name(kind)}, found {value!r}",
+                                      key)
+    return float(value) if kind is float else value
+
+
+def check_settings(name: str, settings: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Check ``settings`` of controller ``name`` against :data:`CONTROLLER_SETTINGS`; numbers as floats.
+
+    Only names and types are checked here; ranges are checked by the settings dataclasses when
+    the controller is made (:func:`make_controller`).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`CONTROLLERS`.
+    settings : mapping of str to number or bool, or None
+
+    Returns
+    -------
+    dict
+        The settings, integers of float settings converted to float.
+
+    Raises
+    ------
+    ControllerSettingsError
+        For an unknown controller, an unknown setting (the message lists the allowed ones) or
+        a value of the wrong type.
+    """
+    if name not in CONTROLLER_SETTINGS:
+        raise UnknownControllerError(name, f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}",
+                                     None, CONTROLLERS)
+    allowed = CONTROLLER_SETTINGS[name]
+    out = {}
+    for key, value in (settings or {}).items():
+        if key not in allowed:
+            raise ControllerSettingsError(name, f"unknown {name} setting {key!r}; allowed: {', '.join(allowed)}",
+                                          key, allowed)
+        out[key] = _checked_value(name, key, value, allowed[key])
+    return out
+
+
+def _part(settings: Mapping[str, Any], group: str) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if k in _GROUPS[group]}
+
+
+def settings_objects(name: str, settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings dataclasses of controller ``name`` with checked ``settings`` applied to its defaults.
+
+    Returns
+    -------
+    dict
+        Keyword arguments of the controller's factory in :data:`CONTROLLERS`: ``settings``
+        (RampSettings or PIDShiftSettings), ``gains`` (PIDGains), ``tuning`` (MPCTuning).
+
+    Raises
+    ------
+    ControllerSettingsError
+        When a dataclass rejects a value (its range check; the message names the setting).
+    """
+    from controllers.pid import DEFAULT_GAINS, PIDShiftSettings
+    from controllers.ramps import RampSettings
+    from controllers.shift_control import MIMO_MPC_TUNING, MPC_TUNING, PID_GAINS, SHIFT_SETTINGS
+
+    r = dataclasses.replace
+    gains, shift = _part(settings, "gains"), _part(settings, "shift")
+    try:
+        if name == "ramp":
+            return {"settings": RampSettings(**_part(settings, "ramp"))}
+        if name == "pid_multi":
+            return {"gains": r(DEFAULT_GAINS, **gains), "settings": PIDShiftSettings(**shift)}
+        out = {"gains": r(PID_GAINS, **gains), "settings": r(SHIFT_SETTINGS, **shift)}
+        if name in ("mpc", "mimo_mpc"):
+            out["tuning"] = r(MIMO_MPC_TUNING if name == "mimo_mpc" else MPC_TUNING, **_part(settings, "mpc"))
+        return out
+    except ValueError as exc:
+        raise ControllerSettingsError(name, f"{name} settings: {' '.join(str(exc).split())}") from None
+
+
 def _shared(kind: str):
     """A controller of the head to head (:mod:`bondshift.experiments`): shared phases, own speed phase."""
 
-    def factory(scenario: ShiftScenario, pedal: float):
+    def factory(scenario: ShiftScenario, pedal: float, *, gains=None, settings=None, tuning=None):
         from .experiments import make_controller as make_shared
 
-        return make_shared(kind, scenario)
+        duration = 0.4 if settings is None else settings.speed_time
+        return make_shared(kind, scenario, duration, gains=gains, settings=settings, tuning=tuning)
 
-    factory.__doc__ = f"The {kind} shift controller of the head to head (shared phase structure, tuned defaults)."
+    factory.__doc__ = (f"The {kind} shift controller of the head to head (shared phase structure); ``gains``, "
+                       "``settings`` and ``tuning`` default to the tuned ones, the target speed-phase duration is "
+                       "``settings.speed_time``.")
     return factory
 
 
@@ -86,28 +265,147 @@ CONTROLLERS: dict[str, Callable] = {
     "mimo_mpc": _shared("MIMO MPC"),
     "pid_multi": pid_controller,
 }
-"""Controller name -> factory ``(scenario, pedal) -> controller``.
+"""Controller name -> factory ``(scenario, pedal, **settings_objects) -> controller``.
 
 ``pid``, ``mpc`` and ``mimo_mpc`` share one phase structure and differ only in the speed
 phase (tuned on the 3 -> 4 shift, see ``docs/experiments.md``); ``pid_multi`` is the PID
-shift controller tuned over 13 single-step shifts (:mod:`controllers.pid`).
+shift controller tuned over 13 single-step shifts (:mod:`controllers.pid`).  The settings
+each takes are in :data:`CONTROLLER_SETTINGS`; :func:`settings_objects` turns them into the
+factory's keyword arguments.
 """
 
 
-def make_controller(name: str, scenario: ShiftScenario, pedal: float):
-    """The controller ``name`` for ``scenario`` (see :data:`CONTROLLERS`)."""
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](scenario, pedal)
+def make_controller(name: str, scenario: ShiftScenario, pedal: float, settings: Mapping[str, Any] | None = None):
+    """The controller ``name`` for ``scenario`` (see :data:`CONTROLLERS`) with ``settings`` applied.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`CONTROLLERS`.
+    scenario : ShiftScenario
+    pedal : float
+        Pedal of the operating point (:func:`bondshift.scenarios.initial_state`).
+    settings : mapping, optional
+        Settings of :data:`CONTROLLER_SETTINGS` ``[name]``; the others keep their defaults.
+
+    Raises
+    ------
+    ControllerSettingsError
+        For an unknown controller, an unknown setting or a value of the wrong type or range.
+    """
+    checked = check_settings(name, settings)
+    if not checked:
+        return CONTROLLERS[name](scenario, pedal)
+    return CONTROLLERS[name](scenario, pedal, **settings_objects(name, checked))
+
+
+TARGET_SIGNAL = "w_{}_target"
+"""Name template of the speed-phase target in the results (``str.format`` with the oncoming element)."""
+
+
+class Progress(Protocol):
+    """What :func:`compare` reports progress to: ``progress(task, done, total)``.
+
+    ``task`` is the controller about to be simulated, or ``"writing files"``; ``done`` the
+    controllers finished so far, ``total`` the number of controllers.
+    """
+
+    def __call__(self, task: str, done: int, total: int) -> None: ...
+
+
+def _speed_profile(controller):
+    """The speed-phase profile a controller tracked (``value(t)``, ``t_start``, ``t_end``), or None.
+
+    The closed-loop controllers of :mod:`controllers.shift_control` keep it in
+    ``law.pid.profile`` (the MPCs' shadow PID holds their reference), the
+    :class:`controllers.pid.PIDShiftController` in ``speed.profile``; the open-loop ramp has none.
+    """
+    law = getattr(controller, "law", None)
+    holder = getattr(law, "pid", None) if law is not None else getattr(controller, "speed", None)
+    return getattr(holder, "profile", None)
+
+
+def speed_phase_target(controller, results, oncoming: str) -> np.ndarray | None:
+    """The oncoming slip the controller's speed phase tracked, on the results' time grid [rad/s].
+
+    The profile starts at the magnitude of the slip measured when the speed phase began and
+    carries its sign here, so it overlays ``w_<oncoming>``; NaN before the profile starts and
+    after the speed phase (or the profile) ends.
+
+    Parameters
+    ----------
+    controller
+        The controller after its run.
+    results : simulator.results.Results
+        The tidy results of the run (``w_<oncoming>`` in rad/s, the phases).
+    oncoming : str
+        Short name of the oncoming element, e.g. ``"Cl1"``.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        None if the controller has no profile (open loop, or the speed phase never started).
+    """
+    profile = _speed_profile(controller)
+    if profile is None:
+        return None
+    t = np.asarray(results.time, dtype=float)
+    phase = results.phase("SPEED")
+    end = min(profile.t_end, phase.end) if phase is not None else profile.t_end
+    window = (t >= profile.t_start) & (t <= end)
+    sign = 1.0 if float(np.interp(profile.t_start, t, results[f"w_{oncoming}"])) >= 0 else -1.0
+    out = np.full(t.shape, np.nan)
+    out[window] = sign * np.asarray(profile.value(t[window]), dtype=float)
+    return out
+
+
+def _with_target(run: ShiftRun, controller, oncoming: str) -> ShiftRun:
+    """``run`` with the speed-phase target (:func:`speed_phase_target`) added to its results, if any."""
+    target = speed_phase_target(controller, run.results, oncoming)
+    if target is None:
+        return run
+    r = run.results
+    name = TARGET_SIGNAL.format(oncoming)
+    results = dataclasses.replace(
+        r, signals={**r.signals, name: target}, units={**r.units, name: "rad/s"},
+        descriptions={**r.descriptions, name: f"speed-phase target of the {oncoming} slip (the profile tracked)"},
+    )
+    return dataclasses.replace(run, results=results)
+
+
+def _shift_name(scenario: ShiftScenario) -> str:
+    """``"3->4 power-on upshift"`` (power-off at a non-positive engine torque; up/down from the ratios)."""
+    from .scenarios import gear_numbers
+
+    power = "power-on" if scenario.engine_torque > 0 else "power-off"
+    old, new = gear_numbers(scenario.from_gear, scenario.params)[0], gear_numbers(scenario.to_gear, scenario.params)[0]
+    kind = "upshift" if abs(new) < abs(old) else "downshift"
+    return f"{scenario.from_gear}->{scenario.to_gear} {power} {kind}"
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """What :func:`compare` produced."""
+    """What :func:`compare` produced.
+
+    Attributes
+    ----------
+    scenario : ShiftScenario
+    runs : mapping of str to ShiftRun
+        Controller name -> its run, in the order run; the results carry the speed-phase
+        target (:data:`TARGET_SIGNAL`) for the closed-loop controllers.
+    files : list of pathlib.Path
+        Files written (empty without an output folder).
+    settings : mapping of str to mapping
+        Controller name -> the settings it was made with (only those given).
+    label : str or None
+        Free text describing the comparison (a scenario file's ``name``).
+    """
 
     scenario: ShiftScenario
     runs: Mapping[str, ShiftRun]
     files: list[Path]
+    settings: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    label: str | None = None
 
     def table(self) -> str:
         """The metrics of every controller as an aligned plain-text table."""
@@ -123,50 +421,109 @@ class Comparison:
             lines.append(row)
         return "\n".join(lines)
 
+    def description(self) -> dict[str, Any]:
+        """The scenario as the ``scenario`` object of ``metrics.json`` (fields, name, controller settings)."""
+        sc = self.scenario
+        out = {k: v for k, v in asdict(sc).items() if k != "params"}
+        out["name"] = _shift_name(sc)
+        if self.label:
+            out["description"] = self.label
+        settings = {n: dict(v) for n, v in self.settings.items() if v}
+        if settings:
+            out["controller_settings"] = settings
+        return out
+
+    def document(self) -> dict[str, Any]:
+        """The ``metrics.json`` document (validated against the schema), as ``--json`` prints it."""
+        from .schema import metrics_document
+
+        return metrics_document(self.description(), {n: r.metrics for n, r in self.runs.items()})
+
 
 def compare(
     scenario: ShiftScenario,
     controllers: Iterable[str] = ("ramp", "pid"),
     out_dir: str | Path | None = "bondshift-out",
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
+    settings: Mapping[str, Mapping[str, Any]] | None = None,
+    label: str | None = None,
 ) -> Comparison:
-    """Simulate ``controllers`` on ``scenario``; write figures and metrics to ``out_dir`` (None: no files)."""
+    """Simulate ``controllers`` on ``scenario``; write figures and metrics to ``out_dir``.
+
+    Parameters
+    ----------
+    scenario : ShiftScenario
+    controllers : iterable of str
+        Keys of :data:`CONTROLLERS`, in display order.
+    out_dir : path-like or None
+        Output folder (created); None: no files.
+    progress : Progress, optional
+        Called before each controller and before writing the files.
+    settings : mapping of str to mapping, optional
+        Controller name -> its settings (:data:`CONTROLLER_SETTINGS`); checked before anything runs.
+    label : str, optional
+        Description of the comparison, written as the scenario's ``description`` in ``metrics.json``.
+
+    Returns
+    -------
+    Comparison
+
+    Raises
+    ------
+    ControllerSettingsError
+        For an unknown controller or bad settings (before any simulation).
+    """
+    from gearbox_models.shift_table import shift_elements_of_shift
+
     names = list(controllers)
-    for n in names:
-        if n not in CONTROLLERS:
-            raise ValueError(f"unknown controller {n!r}; choose from {', '.join(CONTROLLERS)}")
+    if not names:
+        raise ValueError(f"no controller to compare; choose from {', '.join(CONTROLLERS)}")
+    checked = {n: check_settings(n, (settings or {}).get(n)) for n in names}
     plant = build_plant(scenario.friction, scenario.params)
     _, pedal = initial_state(plant, scenario)
+    _, oncoming, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
     runs = {}
-    for n in names:
+    for i, n in enumerate(names):
         if progress:
-            progress(n)
-        controller = make_controller(n, scenario, pedal)
-        runs[n] = run_shift(scenario, controller, name=n)
+            progress(n, i, len(names))
+        controller = make_controller(n, scenario, pedal, checked[n])
+        run = run_shift(scenario, controller, name=n)
         for key in ("step_time_median_us", "step_time_p99_us", "solver_failures"):
             value = getattr(controller, key, None)
             if value is not None:
-                runs[n].metrics[key] = value
-    files = _write(scenario, runs, out_dir) if out_dir is not None else []
-    return Comparison(scenario, runs, files)
+                run.metrics[key] = value
+        runs[n] = _with_target(run, controller, oncoming)
+    result = Comparison(scenario, runs, [], checked, label)
+    if out_dir is not None:
+        if progress:
+            progress("writing files", len(names), len(names))
+        result.files.extend(_write(result, out_dir))
+    return result
 
 
-def _write(scenario: ShiftScenario, runs: Mapping[str, ShiftRun], out_dir: str | Path) -> list[Path]:
+def _signals(run: ShiftRun, oncoming: str, offgoing: str):
+    """The :class:`~bondshift.plots.ShiftSignals` of a run (with its target if it has one)."""
+    from .plots import ShiftSignals
+
+    target = TARGET_SIGNAL.format(oncoming)
+    return ShiftSignals.for_elements(oncoming, offgoing, target_speed=target if target in run.results else None)
+
+
+def _write(result: Comparison, out_dir: str | Path) -> list[Path]:
     from gearbox_models.shift_table import shift_elements_of_shift
 
-    from .plots import ShiftSignals, save_shift_figures
+    from .plots import save_shift_figures
     from .schema import write_metrics
 
+    scenario, runs = result.scenario, result.runs
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
-    signals = ShiftSignals.for_elements(on, off)
+    signals = {n: _signals(r, on, off) for n, r in runs.items()}
     figures = save_shift_figures({n: r.results for n, r in runs.items()}, signals, out,
                                  prefix=f"shift_{scenario.from_gear}{scenario.to_gear}")
     files = [p for paths in figures.values() for p in paths]
-    description = {k: v for k, v in asdict(scenario).items() if k != "params"}
-    description["name"] = f"{scenario.from_gear}->{scenario.to_gear} power-on upshift"
-    files.append(write_metrics(out / "metrics.json", description, {n: r.metrics for n, r in runs.items()}))
+    files.append(write_metrics(out / "metrics.json", result.description(), {n: r.metrics for n, r in runs.items()}))
     csv_path = out / "metrics.csv"
     keys = sorted({k for r in runs.values() for k, v in r.metrics.items() if not isinstance(v, dict)})
     with csv_path.open("w", newline="") as fh:

@@ -19,8 +19,25 @@ def available_controllers() -> list[str]:
     return list(DEMO_CONTROLLERS)
 
 
+def _progress_line(task: str, done: int, total: int) -> None:
+    """Progress as plain lines (when stderr is not a terminal, e.g. in a CI log)."""
+    if task == "writing files":
+        typer.echo(f"  writing files ({done}/{total} controllers done) ...")
+    else:
+        typer.echo(f"  [{done + 1}/{total}] simulating {task} ...")
+
+
 def run_demo(out_dir: str = "bondshift-out") -> None:
-    """Derive the gearbox (summary), simulate the 3 -> 4 power-on upshift per controller, write files."""
+    """Derive the gearbox (summary), simulate the 3 -> 4 power-on upshift per controller, write files.
+
+    A progress bar (controllers done / total) is shown on stderr when it is a terminal; otherwise
+    each step is one line on stdout.
+
+    Parameters
+    ----------
+    out_dir : str
+        Output folder of the diagrams and metrics.
+    """
     from gearbox_models.report import seven_speed_summary
 
     t0 = time.perf_counter()
@@ -32,12 +49,14 @@ def run_demo(out_dir: str = "bondshift-out") -> None:
     typer.echo("  (`bondshift derive seven-speed` prints A, B, U and the comparison with the thesis)\n")
 
     from .compare import compare
+    from .progress import controller_progress
     from .scenarios import ShiftScenario
 
     names = available_controllers()
     typer.echo(f"3 -> 4 power-on upshift, 250 N m at 2500 rpm (55 km/h), controllers: {', '.join(names)}")
     t0 = time.perf_counter()
-    result = compare(ShiftScenario(), names, out_dir, progress=lambda n: typer.echo(f"  simulating {n} ..."))
+    with controller_progress(len(names), fallback=_progress_line) as progress:
+        result = compare(ShiftScenario(), names, out_dir, progress=progress)
     typer.echo(f"done in {time.perf_counter() - t0:.1f} s (a fresh checkout first compiles the mode functions to C)\n")
     typer.echo(result.table())
     typer.echo(f"\nwrote to {Path(out_dir).resolve()}:")

@@ -6,8 +6,8 @@
   [N m] with the filtered vehicle jerk [m/s³] on a twin axis.  The shift phases are shaded in
   alternating light colours and labelled above the top panel; mode switches are thin vertical
   lines named after their element.
-* :func:`overlay` -- the same panels for several controllers, one colour per controller, with a
-  phase strip on top showing each controller's phases.
+* :func:`overlay` -- the same panels for several controllers, one colour per controller (targets
+  as translucent bands), with a phase strip on top showing each controller's phases.
 * :func:`cycle_overview` -- pedal [%], gear and vehicle speed [km/h] of a drive cycle.
 * :func:`save_figure` -- PNG (120 dpi) and SVG (text kept as text, so it is searchable).
 * :func:`save_shift_figures` -- one diagram per controller plus the overlay, saved.
@@ -246,12 +246,13 @@ class _Role:
     linestyle: Any
     quantity: str
     linewidth: float = 1.3
+    zorder: float = 3.0
 
 
 # role -> (legend label, colour in a single diagram, line style, quantity)
 _ROLES: dict[str, _Role] = {
     "input_speed": _Role("input shaft", _BLACK, "-", "speed"),
-    "target_speed": _Role("target", "0.45", (0, (5, 2)), "speed", 1.1),
+    "target_speed": _Role("target", "0.2", (0, (5, 2)), "speed", 1.2, 4.0),  # on top of the slip it tracks
     "oncoming_slip": _Role("oncoming slip", _BLUE, "-", "speed"),
     "offgoing_slip": _Role("offgoing slip", _VERMILLION, "-", "speed"),
     "oncoming_torque": _Role("oncoming actual", _BLUE, "-", "torque"),
@@ -265,7 +266,7 @@ _ROLES: dict[str, _Role] = {
 # the role line styles of an overlay (colour is the controller's)
 _OVERLAY_STYLES: dict[str, Any] = {
     "input_speed": "-",
-    "target_speed": (0, (1, 1.5)),
+    "target_speed": "-",  # a wide translucent band (_OVERLAY_BAND) the tracking slip runs inside
     "oncoming_slip": (0, (5, 2)),
     "offgoing_slip": (0, (6, 2, 1, 2)),
     "oncoming_torque": "-",
@@ -276,6 +277,19 @@ _OVERLAY_STYLES: dict[str, Any] = {
     "output_torque": "-",
     "jerk": (0, (4, 1.5)),
 }
+
+# roles drawn as a wide translucent band under the lines (a target the other lines follow): (width, alpha)
+_OVERLAY_BAND: dict[str, tuple[float, float]] = {"target_speed": (5.0, 0.3)}
+
+
+def _overlay_line(role: str) -> dict[str, Any]:
+    """Line style, width, transparency and z-order of ``role`` in an :func:`overlay`."""
+    if role in _OVERLAY_BAND:
+        width, alpha = _OVERLAY_BAND[role]
+        return {"linestyle": _OVERLAY_STYLES[role], "linewidth": width, "alpha": alpha, "zorder": 2.5,
+                "solid_capstyle": "butt"}
+    return {"linestyle": _OVERLAY_STYLES[role], "linewidth": 1.2, "zorder": 3.0}
+
 
 _PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("speed [rpm]", ("input_speed", "target_speed", "oncoming_slip", "offgoing_slip")),
@@ -483,7 +497,7 @@ def shift_diagram(
                     linestyle=spec.linestyle,
                     linewidth=spec.linewidth,
                     label=f"{spec.label} ({getattr(signals, role)})",
-                    zorder=3,
+                    zorder=spec.zorder,
                 )
                 line.set_gid(f"line-{role}")
             if ax is not axes[-1]:
@@ -530,7 +544,8 @@ def overlay(
     """Several controllers' shifts overlaid: the panels of :func:`shift_diagram`, one colour each.
 
     A strip on top shows each controller's phases (one row per controller, labelled) and its
-    mode switches (ticks).  Line styles tell the roles apart (explained per panel, in black);
+    mode switches (ticks).  Line styles tell the roles apart (explained per panel, in black;
+    a target is a wide translucent band in the controller's colour, which the tracking slip runs in);
     the figure legend at the bottom maps colours to controllers.  Each drawn line has the gid
     ``"<controller>/<role>"`` (``role`` is a :class:`ShiftSignals` field or ``"jerk"``).
 
@@ -596,10 +611,8 @@ def overlay(
                         res.time,
                         _role_values(res, sig, role),
                         color=colours[name],
-                        linestyle=_OVERLAY_STYLES[role],
-                        linewidth=1.2,
                         label=f"{name}: {_ROLES[role].label}",
-                        zorder=3,
+                        **_overlay_line(role),
                     )
                     line.set_gid(f"{name}/{role}")
                     if role not in used_roles[k]:
@@ -618,8 +631,7 @@ def overlay(
             ax = panels[k]
             ax.set_ylabel(ylabel)
             keys = [
-                Line2D([], [], color="0.2", linestyle=_OVERLAY_STYLES[r], linewidth=1.2, label=_ROLES[r].label)
-                for r in used_roles[k]
+                Line2D([], [], color="0.2", label=_ROLES[r].label, **_overlay_line(r)) for r in used_roles[k]
             ]
             if k == len(_PANELS) - 1 and jerk_drawn:
                 keys.append(

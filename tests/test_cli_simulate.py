@@ -28,7 +28,8 @@ def test_compare_writes_diagrams_and_valid_metrics(tmp_path, capsys):
 def test_simulate_json_output(tmp_path, capsys):
     assert main(["simulate", "-c", "ramp", "--duration", "1.0", "-o", str(tmp_path), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["ramp"]["constraint_violations"] == 0
+    validate_metrics(data)  # the metrics.json document, as written to the output folder
+    assert data["controllers"]["ramp"]["constraint_violations"] == 0
 
 
 @pytest.mark.parametrize(

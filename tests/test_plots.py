@@ -262,3 +262,19 @@ def test_short_record_has_no_jerk():
     assert any("jerk: n/a" in t.get_text() for t in out.get_legend().get_texts())
     assert fig.axes[0].get_lines()[0].get_ydata()[0] == pytest.approx(1000.0)  # rpm kept
     assert fig.get_suptitle() == "shift"
+
+
+def test_target_is_drawn_over_the_slip_it_tracks_and_as_a_band_in_overlays(runs):
+    speed = shift_diagram(runs["pid"], signals=SIGNALS).axes[0]
+    lines = {ln.get_gid(): ln for ln in speed.get_lines() if ln.get_gid()}
+    target, slip = lines["line-target_speed"], lines["line-oncoming_slip"]
+    assert target.get_linestyle() == "--" and target.get_zorder() > slip.get_zorder()
+    assert target.get_label() == "target (w_target)"
+    speed = overlay(runs, SIGNALS).axes[1]
+    by_gid = {ln.get_gid(): ln for ln in speed.get_lines() if ln.get_gid()}
+    band, slip = by_gid["pid/target_speed"], by_gid["pid/oncoming_slip"]
+    assert band.get_linewidth() > 3 * slip.get_linewidth() and band.get_alpha() < 0.5
+    assert band.get_zorder() < slip.get_zorder() and band.get_color() == slip.get_color()
+    keys = {t.get_text(): h for h, t in zip(speed.get_legend().legend_handles, speed.get_legend().get_texts(),
+                                            strict=True)}
+    assert keys["target"].get_linewidth() == band.get_linewidth()

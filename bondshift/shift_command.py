@@ -1,0 +1,110 @@
+"""What ``bondshift simulate`` and ``bondshift compare`` do once their options are parsed.
+
+The scenario comes from three layers, the first that has a value winning: an option given
+on the command line, the scenario file (``--scenario``, :mod:`bondshift.scenario_file`), the
+command's defaults (without a file) or :class:`~bondshift.scenarios.ShiftScenario`'s (with
+one).  The controllers likewise: ``-c``/``--controllers`` if given, else the file's
+``controller.names``, else the command's default; their settings come from the file.
+
+Output: the metrics table and the files written, or with ``--json`` the ``metrics.json``
+document (:meth:`bondshift.compare.Comparison.document`, valid against the schema) and
+nothing else on stdout.  A progress bar goes to stderr when it is a terminal and ``--json``
+is off (:mod:`bondshift.progress`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import typer
+
+__all__ = ["OPTION_FIELDS", "given_on_command_line", "run_shift_command", "scenario_overrides"]
+
+OPTION_FIELDS = {"from_gear": "from_gear", "to_gear": "to_gear", "speed": "engine_speed_rpm",
+                 "torque": "engine_torque", "friction": "friction", "dt": "dt", "duration": "duration"}
+"""Command parameter -> the :class:`~bondshift.scenarios.ShiftScenario` field it sets."""
+
+
+def given_on_command_line(ctx: typer.Context) -> set[str]:
+    """The parameters of the command that the user gave (on the command line or by environment)."""
+    given = ("COMMANDLINE", "ENVIRONMENT")  # ParameterSource names (typer may bring its own click)
+    return {name for name in ctx.params if getattr(ctx.get_parameter_source(name), "name", None) in given}
+
+
+def scenario_overrides(params: Mapping[str, Any], given: set[str], have_file: bool) -> dict[str, Any]:
+    """The ShiftScenario fields the command line sets: those given, or all of them without a file.
+
+    Parameters
+    ----------
+    params : mapping
+        The command's parameter values (``ctx.params``).
+    given : set of str
+        The parameters given by the user (:func:`given_on_command_line`).
+    have_file : bool
+        Whether a scenario file fills in the rest.
+    """
+    return {field: params[opt] for opt, field in OPTION_FIELDS.items()
+            if opt in params and (opt in given or not have_file)}
+
+
+def _controller_names(command_names: Sequence[str], from_command_line: bool, file, single: bool) -> list[str]:
+    """The controllers to run: the command line's if given (or without file names), else the file's."""
+    names = list(command_names) if from_command_line or file is None or not file.controllers else list(
+        file.controllers)
+    if single and len(names) != 1:
+        from .scenario_file import ScenarioFileError
+
+        raise ScenarioFileError(file.path, "controller.names", f"simulate runs one controller and the file names "
+                                f"{len(names)} ({', '.join(names)}); choose one with -c NAME, or use compare")
+    return names
+
+
+def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, controller_param: str,
+                      scenario_path: str | None, out: str, as_json: bool, single: bool = False) -> None:
+    """Simulate, write the files and print the result of ``simulate`` / ``compare``.
+
+    Parameters
+    ----------
+    ctx : typer.Context
+        The command's context (its parameter values and where each came from).
+    command_names : sequence of str
+        The controllers of ``-c`` / ``--controllers`` (given or default).
+    controller_param : str
+        Name of that parameter (``"controller"`` or ``"controllers"``).
+    scenario_path : str or None
+        ``--scenario``.
+    out : str
+        Output folder.
+    as_json : bool
+        Print the metrics document as JSON (no table, no progress).
+    single : bool
+        The command runs exactly one controller (``simulate``).
+
+    Raises
+    ------
+    bondshift.scenario_file.ScenarioFileError
+        For a bad scenario file, or several controllers in it for ``simulate``.
+    ValueError
+        What the scenario, the controllers or the simulator reject (one line through
+        :func:`bondshift.cli.main`).
+    """
+    from .compare import compare
+    from .progress import controller_progress
+    from .scenario_file import ScenarioFile, load_scenario_file
+
+    file = load_scenario_file(scenario_path) if scenario_path is not None else None
+    given = given_on_command_line(ctx)
+    overrides = scenario_overrides(ctx.params, given, file is not None)
+    scenario = (file or ScenarioFile(path=None)).shift_scenario(overrides)
+    names = _controller_names(command_names, controller_param in given, file, single)
+    settings = dict(file.settings) if file is not None else {}
+    with controller_progress(len(names), enabled=False if as_json else None) as progress:
+        result = compare(scenario, names, out, progress=progress, settings=settings,
+                         label=file.name if file is not None else None)
+    if as_json:
+        typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
+        return
+    typer.echo(result.table())
+    typer.echo(f"wrote {len(result.files)} files to {out}/")
