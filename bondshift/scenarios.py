@@ -4,22 +4,33 @@ The first scenario is the thesis' case, a 3 -> 4 power-on upshift: C3 offgoing, 
 oncoming, C2 staying applied, lock-up clutch closed.  Operating point [E]: 250 N m engine
 torque at 2500 rpm in 3rd (about 55 km/h), on level road.
 
+Every single-step shift of the shift table can be simulated, in each of its types: the
+type follows from the direction (derived ratios) and the sign of the engine torque
+(:attr:`ShiftScenario.shift_type`).  A positive ``engine_torque`` is a power-on shift (the
+pedal is found by inverting the engine map, :func:`~gearbox_models.powertrain.pedal_for_torque`);
+a power-off shift is the pedal released, the engine at its drag torque
+(:func:`coast_torque`, :meth:`ShiftScenario.coasting`).  ``friction_scale`` and
+``actuator_lag_scale`` perturb the plant only (robustness studies): the controllers keep
+their nominal models.
+
 Everything symbolic happens here, once, at set-up (derivation of the modes, static
 torques of the gears); the simulation itself evaluates generated functions only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from functools import cache
 
 import numpy as np
 
+from controllers.phases import ShiftType, classify_shift
 from controllers.ramps import RampSettings, RampShiftController
-from gearbox_models.actuator import HydraulicActuator
+from gearbox_models.actuator import DEFAULT_ACTUATOR, ActuatorParameters, HydraulicActuator
 from gearbox_models.friction import friction_model
 from gearbox_models.parameters import DEFAULT_CLUTCHES, ClutchPack
-from gearbox_models.powertrain import full_load_torque, powertrain
+from gearbox_models.powertrain import engine_drag_torque, full_load_torque, pedal_for_torque, powertrain
 from gearbox_models.shift_table import SHIFT_TABLE, analyse_gear, shift_elements_of_shift
 from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameters, rpm
 from simulator import FrictionSpec, HybridPlant, HybridSimulator, SimulationOutput
@@ -27,13 +38,49 @@ from simulator.hybrid import IdealActuator
 from simulator.metrics import compute_metrics
 from simulator.results import Results
 
-__all__ = ["ShiftRun", "ShiftScenario", "build_plant", "ramp_controller", "run_shift"]
+__all__ = [
+    "COAST_TOLERANCE",
+    "ScenarioError",
+    "ShiftRun",
+    "ShiftScenario",
+    "build_plant",
+    "coast_torque",
+    "controller_limits",
+    "pid_for_plan",
+    "ramp_controller",
+    "ramp_for_plan",
+    "run_shift",
+    "shift_actuator_parameters",
+]
 
 GEARBOX_PREFIX = "gearbox."
 LOCKUP = "LU"
 LOCKUP_CAPACITY = 1500.0  # [E] N m, a closed lock-up clutch never slips in these scenarios
 EXTERNAL_INPUTS = ("pedal", "tau_int", "grade")
 DEFAULT_RAMP = RampSettings()
+COAST_TOLERANCE = 0.5
+"""[N m]: a negative ``engine_torque`` within this of the coast torque is taken as the coast torque."""
+
+
+class ScenarioError(ValueError):
+    """A :class:`ShiftScenario` field out of its range (the message names the field and what is allowed)."""
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def coast_torque(engine_speed_rpm: float, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> float:
+    """Engine torque with the pedal released [N m]: minus the drag at ``engine_speed_rpm`` [rpm] (negative)."""
+    import sympy as sp
+
+    return -float(engine_drag_torque(sp.Float(rpm(engine_speed_rpm)), params))
+
+
+def _full_load(engine_speed_rpm: float, params: PowertrainParameters) -> float:
+    import sympy as sp
+
+    return float(full_load_torque(sp.Float(rpm(engine_speed_rpm)), params))
 
 
 @dataclass(frozen=True)
@@ -44,8 +91,14 @@ class ShiftScenario:
     ----------
     from_gear, to_gear
         Gears of the shift table (a single-swap shift).
-    engine_speed_rpm, engine_torque
-        Operating point before the shift [rpm], [N m] (lock-up closed: turbine = engine).
+    engine_speed_rpm
+        Engine speed before the shift [rpm] (lock-up closed: turbine = engine).
+    engine_torque
+        Engine torque before the shift [N m]: positive (up to the full-load torque at that
+        speed) for a power-on shift; for a power-off shift the coast torque
+        :func:`coast_torque` (pedal 0, the engine's drag; a value within
+        :data:`COAST_TOLERANCE` of it is replaced by it).  Torques between the two (a few
+        per cent pedal) are not a scenario: a power-off shift has the pedal released.
     grade
         Road grade [rad].
     duration, dt
@@ -54,6 +107,24 @@ class ShiftScenario:
         Friction model name (see :data:`gearbox_models.friction.FRICTION_MODELS`).
     hydraulic
         Use the hydraulic actuator model for oncoming and offgoing clutches (else ideal).
+    friction_scale
+        Plant's friction coefficient over the nominal one [-], > 0: every shift element's
+        friction torque and static capacity at a given commanded capacity are scaled by it
+        (the controllers' capacity requests and the ``cap(..)`` signals stay nominal, as a
+        TCU converts torque to pressure with the nominal coefficient).
+    actuator_lag_scale
+        Plant's hydraulic pressure time constant over the nominal 30 ms [-], > 0 (only with
+        ``hydraulic``); the controllers' actuator models are unchanged.
+    params
+        The powertrain parameters.
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown gear, a non-positive speed, an engine torque the scenario cannot
+        have (the message gives the reachable values), or a bad scale.
+    ValueError
+        For a shift that is not a single swap (from the shift table).
     """
 
     from_gear: str = "3"
@@ -65,20 +136,81 @@ class ShiftScenario:
     dt: float = 0.01
     friction: str = "coulomb"
     hydraulic: bool = True
+    friction_scale: float = 1.0
+    actuator_lag_scale: float = 1.0
     params: PowertrainParameters = field(default=DEFAULT_POWERTRAIN, compare=False)
 
     def __post_init__(self):
         for g in (self.from_gear, self.to_gear):
             if g not in SHIFT_TABLE:
-                raise ValueError(f"unknown gear {g!r}; gears are {list(SHIFT_TABLE)}")
+                raise ScenarioError(f"unknown gear {g!r}; gears are {list(SHIFT_TABLE)}")
         shift_elements_of_shift(self.from_gear, self.to_gear)  # raises for a non-single-step shift
-        if self.engine_speed_rpm <= 0 or self.engine_torque <= 0:
-            raise ValueError("engine_speed_rpm and engine_torque must be positive for a power-on shift")
+        if not isinstance(self.params, PowertrainParameters):
+            raise ScenarioError(f"params must be a PowertrainParameters, found {type(self.params).__name__}")
+        if not (_finite(self.engine_speed_rpm) and self.engine_speed_rpm > 0):
+            raise ScenarioError(f"engine_speed_rpm must be a positive number [rpm], found {self.engine_speed_rpm!r}")
+        for name in ("friction_scale", "actuator_lag_scale"):
+            v = getattr(self, name)
+            if not (_finite(v) and v > 0):
+                raise ScenarioError(f"{name} must be a positive number (1 = nominal), found {v!r}")
+        if not _finite(self.grade):
+            raise ScenarioError(f"grade must be a finite number [rad], found {self.grade!r}")
+        object.__setattr__(self, "engine_torque", self._checked_torque())
+
+    def _checked_torque(self) -> float:
+        """The engine torque, checked against what the engine reaches at the speed (coast snapped)."""
+        t = self.engine_torque
+        if not _finite(t):
+            raise ScenarioError(f"engine_torque must be a finite number [N m], found {t!r}")
+        full = _full_load(self.engine_speed_rpm, self.params)
+        coast = coast_torque(self.engine_speed_rpm, self.params)
+        reachable = (f"at {self.engine_speed_rpm:g} rpm a scenario's engine torque is in (0, {full:.0f}] N m "
+                     f"(power-on) or the coast torque {coast:.2f} N m (power-off, pedal 0)")
+        if t > full:
+            raise ScenarioError(f"engine_torque {t:g} N m is above the full-load {full:.0f} N m; {reachable}")
+        if t > 0:
+            return float(t)
+        if abs(t - coast) <= COAST_TOLERANCE:
+            return coast
+        raise ScenarioError(f"engine_torque must be positive for a power-on shift or the coast torque for a "
+                            f"power-off one, found {t:g} N m; {reachable}")
+
+    @classmethod
+    def coasting(cls, from_gear: str = "3", to_gear: str = "4", engine_speed_rpm: float = 2500.0,
+                 **fields_) -> ShiftScenario:
+        """A power-off scenario: the pedal released, the engine at its drag torque (:func:`coast_torque`).
+
+        ``fields_`` are the other fields (``params`` included).
+        """
+        params = fields_.get("params", DEFAULT_POWERTRAIN)
+        return cls(from_gear=from_gear, to_gear=to_gear, engine_speed_rpm=engine_speed_rpm,
+                   engine_torque=coast_torque(engine_speed_rpm, params), **fields_)
+
+    @property
+    def pedal(self) -> float:
+        """The pedal [-] of the operating point (the engine map inverted; 0 when coasting)."""
+        return pedal_for_torque(self.engine_torque, rpm(self.engine_speed_rpm), self.params)
+
+    @property
+    def upshift(self) -> bool:
+        """True when the new gear's derived ratio is the smaller one."""
+        return gear_numbers(self.to_gear, self.params)[0] < gear_numbers(self.from_gear, self.params)[0]
+
+    @property
+    def shift_type(self) -> ShiftType:
+        """POUS, PODS, PFUS or PFDS, from the direction and the sign of the engine torque."""
+        return classify_shift(self.upshift, self.engine_torque)
 
 
 @cache
-def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAULT_POWERTRAIN) -> HybridPlant:
-    """The hybrid powertrain plant with one friction law for every shift element (built once)."""
+def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAULT_POWERTRAIN,
+                friction_scale: float = 1.0) -> HybridPlant:
+    """The hybrid powertrain plant with one friction law for every shift element (built once per arguments).
+
+    ``friction_scale`` multiplies every gearbox element's friction torque and static
+    capacity at a given commanded capacity (the friction coefficient over the nominal one);
+    the lock-up clutch keeps its own.
+    """
     graph = powertrain(params)
     specs = {}
     for el in graph.switched:
@@ -87,8 +219,19 @@ def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAUL
             continue
         pack = DEFAULT_CLUTCHES[el.name.removeprefix(GEARBOX_PREFIX)]
         law = friction_model(friction).for_clutch(pack)
-        specs[el.name] = FrictionSpec.from_law(law)
+        spec = FrictionSpec.from_law(law)
+        if friction_scale != 1.0:
+            spec = FrictionSpec(spec.torque * friction_scale, spec.slip, spec.capacity,
+                                spec.static_ratio * friction_scale)
+        specs[el.name] = spec
     return HybridPlant(graph, specs, {}, EXTERNAL_INPUTS)
+
+
+def shift_actuator_parameters(scenario: ShiftScenario) -> ActuatorParameters:
+    """The plant's hydraulic actuator parameters: the defaults with the time constant times ``actuator_lag_scale``."""
+    if scenario.actuator_lag_scale == 1.0:
+        return DEFAULT_ACTUATOR
+    return replace(DEFAULT_ACTUATOR, time_constant=DEFAULT_ACTUATOR.time_constant * scenario.actuator_lag_scale)
 
 
 def _locked_elements(gear: str) -> frozenset[str]:
@@ -105,20 +248,15 @@ def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str
     -------
     storage, pedal
         Speeds [rad/s] / effort of the compliance [N m] by element, and the pedal [-] giving
-        ``engine_torque`` at the engine speed.
+        ``engine_torque`` at the engine speed (:attr:`ShiftScenario.pedal`).
     """
-    import sympy as sp
-
     locked = _locked_elements(scenario.from_gear)
     mode = plant.mode(locked)
     p = scenario.params
     w_e = rpm(scenario.engine_speed_rpm)
     ratio = gear_numbers(scenario.from_gear, p)[0]
     v = w_e / (ratio * p.final_drive_ratio) * p.wheel_radius
-    full = float(full_load_torque(sp.Float(w_e), p))
-    pedal = scenario.engine_torque / full
-    if not 0 < pedal <= 1:
-        raise ValueError(f"engine torque {scenario.engine_torque} N m is above the full-load {full:.0f} N m")
+    pedal = scenario.pedal
     u = np.array([pedal, 0.0, scenario.grade])
     cap = np.array([_initial_capacity(e, locked, scenario) for e in plant.elements])
     sigma = np.ones(len(plant.elements))
@@ -167,8 +305,22 @@ def gear_numbers(gear: str, params: PowertrainParameters = DEFAULT_POWERTRAIN) -
     return float(a.ratio.subs(sub)), {k: float(v.subs(sub)) for k, v in a.static_torques.items()}
 
 
-def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSettings = DEFAULT_RAMP):
-    """The open-loop ramp controller for the scenario's shift, levels from the derived gears."""
+def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSettings = DEFAULT_RAMP, *,
+                    input_inertia: float | None = None):
+    """The open-loop ramp controller for the scenario's shift and type, levels from the derived gears.
+
+    Parameters
+    ----------
+    scenario, pedal
+        The shift and the pedal of its operating point [-].
+    settings
+        Timing and levels.
+    input_inertia
+        Inertia at the input shaft in the speed phase [kg m^2]; default engine, pump and
+        turbine plus R3 and C3 reflected (:func:`_input_side_inertia`, the baseline of the
+        3 -> 4 head to head, which is below the derived speed-phase inertia,
+        :attr:`controllers.strategy.ShiftPlan.input_inertia`, of every shift).
+    """
     off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
     p = scenario.params
     (ratio_old, static_old), (ratio_new, static_new) = gear_numbers(scenario.from_gear, p), gear_numbers(
@@ -176,7 +328,8 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
     )
     w_e = rpm(scenario.engine_speed_rpm)
     drop = w_e * (1 - ratio_new / ratio_old)
-    inertia = p.engine_pump_inertia + p.turbine_inertia + _input_side_inertia(p)
+    if input_inertia is None:
+        input_inertia = p.engine_pump_inertia + p.turbine_inertia + _input_side_inertia(p)
     limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in (off, on, *stay)}
     limits[LOCKUP] = LOCKUP_CAPACITY
     return RampShiftController(
@@ -185,13 +338,55 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
         staying=(*(GEARBOX_PREFIX + e for e in stay), LOCKUP),
         oncoming_static=static_new[on],
         offgoing_static=abs(static_old[off]),
-        input_inertia=inertia,
+        input_inertia=input_inertia,
         input_torque=scenario.engine_torque,
         speed_drop=drop,
         inputs={"pedal": pedal, "grade": scenario.grade},
         capacity_limit=limits,
         settings=settings,
+        shift_type=scenario.shift_type,
     )
+
+
+def controller_limits(plan) -> dict[str, float]:
+    """Largest request per element [N m] for a shift controller of ``plan``: the engaged packs and the lock-up."""
+    engaged = (*plan.staying, plan.oncoming, plan.offgoing)
+    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
+    limits[LOCKUP] = LOCKUP_CAPACITY
+    return limits
+
+
+def ramp_for_plan(plan, *, inputs: dict[str, float], settings: RampSettings = DEFAULT_RAMP) -> RampShiftController:
+    """The ramp baseline for a planned shift (:class:`controllers.strategy.ShiftPlan`), any type.
+
+    Levels from the plan's static torques and input torque, the speed change from its
+    ratios and output speed, the inertia its derived speed-phase inertia plus the external
+    one (:attr:`~controllers.strategy.ShiftPlan.input_inertia`).  ``inputs`` are held (pedal,
+    grade); the intervention goes to ``tau_int``.
+    """
+    staying = tuple(GEARBOX_PREFIX + e for e in sorted(plan.staying))
+    return RampShiftController(
+        oncoming=GEARBOX_PREFIX + plan.oncoming, offgoing=GEARBOX_PREFIX + plan.offgoing, staying=(*staying, LOCKUP),
+        oncoming_static=plan.oncoming_static, offgoing_static=plan.offgoing_static,
+        input_inertia=plan.input_inertia, input_torque=plan.input_torque, speed_drop=plan.input_speed_change,
+        inputs=inputs, capacity_limit=controller_limits(plan), settings=settings, shift_type=plan.shift_type,
+    )
+
+
+def pid_for_plan(plan, *, inputs: dict[str, float], dt: float = 0.01, gains=None, settings=None):
+    """The PID shift controller (:class:`controllers.pid.PIDShiftController`, every type) for a planned shift.
+
+    Gains and settings default to :data:`controllers.pid.DEFAULT_GAINS` and
+    :class:`~controllers.pid.PIDShiftSettings` (tuned over 13 power-on shifts); the slip is
+    rebuilt from the measured turbine speed, the lock-up clutch is held closed.
+    """
+    from controllers.pid import DEFAULT_GAINS, PIDShiftController, PIDShiftSettings
+
+    limits = controller_limits(plan)
+    held = {LOCKUP: limits.pop(LOCKUP)}
+    return PIDShiftController(plan, dt=dt, gains=gains or DEFAULT_GAINS, settings=settings or PIDShiftSettings(),
+                              element_prefix=GEARBOX_PREFIX, inputs=inputs, capacity_limit=limits, held=held,
+                              input_speed_signal="f(turbine)")
 
 
 def _input_side_inertia(p: PowertrainParameters) -> float:
@@ -245,18 +440,23 @@ class ShiftRun:
 
 
 def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: str = "ramp") -> ShiftRun:
-    """Simulate ``scenario`` under ``controller`` (default: the ramp baseline)."""
+    """Simulate ``scenario`` under ``controller``.
+
+    The default controller is the ramp baseline (:func:`ramp_controller`), which runs every
+    shift type (TSS ramps for POUS and PFDS, STS ramps for PODS and PFUS).
+    """
     import time
 
-    plant = build_plant(scenario.friction, scenario.params)
+    plant = build_plant(scenario.friction, scenario.params, scenario.friction_scale)
     storage, pedal = initial_state(plant, scenario)
     controller = controller or ramp_controller(scenario, pedal)
     locked = _locked_elements(scenario.from_gear)
     off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    hydraulics = shift_actuator_parameters(scenario)
     actuators = {}
     for e in plant.elements:
         if scenario.hydraulic and e.removeprefix(GEARBOX_PREFIX) in (on, off):
-            act = HydraulicActuator(clutch=_pack(e))
+            act = HydraulicActuator(clutch=_pack(e), parameters=hydraulics)
             act.reset(_initial_capacity(e, locked, scenario))
             actuators[e] = act
         else:
@@ -279,11 +479,17 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
 
 
 def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[float, float]]:
-    """Limits the controller must respect: each clutch capacity within 0 .. its pack's maximum [N m],
-    the torque intervention within 0 .. the engine torque [N m]."""
+    """Limits the controller must respect [N m].
+
+    Each clutch capacity within 0 .. its pack's maximum.  The torque intervention (a cut,
+    ``tau_int`` >= 0) within 0 .. the engine torque in a power-on shift; in a power-off shift
+    it must be 0: the engine is at its drag with the fuel cut off, so it cannot be cut
+    further, and the thesis' shift logic raises it in no shift type (the intervention is
+    the power-on upshift's cut).
+    """
     out = {f"cap_{e.removeprefix(GEARBOX_PREFIX)}": (0.0, _pack(e).max_dynamic_torque * (1 + 1e-9))
            for e in plant.elements if e != LOCKUP}
-    out["tau_int"] = (0.0, scenario.engine_torque)
+    out["tau_int"] = (0.0, max(scenario.engine_torque, 0.0))
     return out
 
 

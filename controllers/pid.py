@@ -573,8 +573,15 @@ class PIDShiftSettings:
     hold_margin, hold_offset
         The offgoing clutch is held at ``hold_margin * |static torque| + hold_offset`` in
         ``PREP`` (just enough to stay locked, so that its release is quick).
-    clamp
-        After the shift the oncoming clutch is clamped at ``clamp * |static torque| + hold_offset``.
+    clamp, clamp_floor
+        After the shift the oncoming clutch is clamped at
+        ``max(clamp * |static torque| + hold_offset, clamp_floor * T_max)`` with ``T_max`` its
+        capacity limit (``clamp_floor`` in [0, 1]; without a limit the floor is 0), the floor
+        only once the clutch is locked (a slipping one would be pulled in hard).  The floor
+        matters when the input torque is small (a power-off shift): the driveline's shuffle
+        after the lock then loads the clutch far above its static torque (up to 700 N m on
+        the brake of 1st gear after a 2 -> 1 coast-down at 16 N m), and a clamp at
+        ``1.5 x static`` would let it slip again.
     intervention, max_cut_fraction
         Engine-torque intervention of power-on upshifts (:class:`SpeedPhasePID`).
     """
@@ -595,6 +602,7 @@ class PIDShiftSettings:
     hold_margin: float = 1.3
     hold_offset: float = 20.0
     clamp: float = 1.5
+    clamp_floor: float = 0.5
     intervention: float = 1.0
     max_cut_fraction: float = 0.8
 
@@ -608,6 +616,9 @@ class PIDShiftSettings:
                     raise PIDError(f"setting {f.name} must be at least 1, found {v!r}")
             elif f.name == "t_start":
                 _number("setting t_start", v)
+            elif f.name == "clamp_floor":
+                if not 0 <= _number(f"setting {f.name}", v) <= 1:
+                    raise PIDError(f"setting {f.name} must be in [0, 1], found {v!r}")
             elif f.name in ("handover_factor", "torque_use"):
                 if not 0 < _number(f"setting {f.name}", v) <= 1:
                     raise PIDError(f"setting {f.name} must be in (0, 1], found {v!r}")
@@ -703,7 +714,9 @@ class PIDShiftController:
         self.off_static = abs(plan.offgoing_static) * t_in
         self.on_static = abs(plan.oncoming_static) * t_in
         self.off_hold = settings.hold_margin * self.off_static + settings.hold_offset
-        self.on_clamp = settings.clamp * self.on_static + settings.hold_offset
+        self.on_clamp_static = settings.clamp * self.on_static + settings.hold_offset
+        floor = settings.clamp_floor * self.limit[self.on] if self.on in self.limit else 0.0
+        self.on_clamp = max(self.on_clamp_static, floor)
         self._phase: Phase | None = None
         self._entry = (0.0, 0.0, 0.0, 0.0)  # time, on, off, cut at the phase's entry
         self._req = (0.0, self._cap(self.off, settings.clamp * self.off_static + settings.hold_offset), 0.0)
@@ -773,8 +786,12 @@ class PIDShiftController:
             return s.kiss_request, out.capacity, 0.0
         if phase is Phase.REINST:
             r = min(1.0, (t - t0) / self.machine.settings.reinst_time)
-            return on0 + r * (self.on_clamp - on0), 0.0, (1.0 - r) * cut0
-        return self.on_clamp, 0.0, 0.0
+            return on0 + r * (self._clamp(meas) - on0), 0.0, (1.0 - r) * cut0
+        return self._clamp(meas), 0.0, 0.0
+
+    def _clamp(self, meas) -> float:
+        """The oncoming clamp level: with the floor once the oncoming element is locked."""
+        return self.on_clamp if self.on in meas.locked else self.on_clamp_static
 
     def speed_phase_trace(self) -> dict[str, np.ndarray]:
         """Speed-phase samples: ``time``, ``slip_reference``, ``slip`` [rad/s], ``capacity`` [N m], ``cut`` [N m]."""

@@ -22,9 +22,13 @@ in integral causality)::
 
 Elements and laws (SI units: N m, rad/s, N, m/s):
 
-* ``engine_torque``: :math:`T_e = \\text{pedal}\\,T_{full}(\\omega_e) - \\tau_{int}`, with the
-  full-load curve :math:`T_{full}` piecewise linear in the engine speed (signals ``pedal``
-  [0..1] and ``tau_int`` [N m], the torque intervention);
+* ``engine_torque``: :math:`T_e = \\text{pedal}\\,T_{full}(\\omega_e)
+  - \\max(0, 1 - \\text{pedal}/p_0)\\,D(\\omega_e) - \\tau_{int}`
+  (:func:`engine_torque_map`), with the full-load curve :math:`T_{full}` and the drag
+  (motoring friction) curve :math:`D > 0` piecewise linear in the engine speed, the coast
+  pedal :math:`p_0` (signals ``pedal`` [0..1] and ``tau_int`` [N m], the torque
+  intervention).  Pedal 1 gives full load, pedal 0 the drag :math:`-D` (fuel cut-off, a
+  power-off shift), at or above :math:`p_0` the map is :math:`\\text{pedal}\\,T_{full}`;
 * ``engine``: engine with converter pump, lumped (state ``w_e``);
 * ``LU``: the lock-up clutch, switched like a gearbox clutch (``locked``: zero slip, the
   torque a reaction; ``slipping``: the torque input ``tau_LU``);
@@ -125,13 +129,18 @@ __all__ = [
     "VEHICLE_BODY",
     "WHEELS",
     "WHEEL_HUB",
+    "EngineTorqueError",
     "converter_capacity_factor",
     "converter_pump_torque",
     "converter_speed_ratio",
     "converter_torque_ratio",
     "derive_powertrain",
+    "engine_drag_torque",
+    "engine_torque_at",
+    "engine_torque_map",
     "full_load_torque",
     "gear_mode",
+    "pedal_for_torque",
     "piecewise_linear",
     "powertrain",
     "powertrain_mode",
@@ -228,6 +237,80 @@ def full_load_torque(w_e: sp.Expr = W_E, params: PowertrainParameters = DEFAULT_
     return piecewise_linear(w_e, [rpm(n) for n in params.full_load_speeds_rpm], params.full_load_torques)
 
 
+def engine_drag_torque(w_e: sp.Expr = W_E, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Engine drag (motoring friction and pumping, fuel cut off) [N m], positive, at ``w_e`` [rad/s]."""
+    return piecewise_linear(w_e, [rpm(n) for n in params.engine_drag_speeds_rpm], params.engine_drag_torques)
+
+
+def engine_torque_map(pedal: sp.Expr = PEDAL, w_e: sp.Expr = W_E,
+                      params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
+    """Engine torque before the intervention [N m]: the driver-demand map of the pedal.
+
+    .. math::
+
+        T(p, \\omega_e) = p\\,T_{full}(\\omega_e) - \\max(0,\\, 1 - p/p_0)\\,D(\\omega_e)
+
+    Parameters
+    ----------
+    pedal
+        Pedal :math:`p \\in [0, 1]` [-].
+    w_e
+        Engine speed [rad/s].
+    params
+        Full-load and drag curves, the coast pedal :math:`p_0`
+        (:attr:`~gearbox_models.vehicle_parameters.PowertrainParameters.coast_pedal`).
+
+    Returns
+    -------
+    sympy.Expr
+        ``T_full`` at pedal 1, ``-D`` at pedal 0, ``pedal * T_full`` from ``p_0`` up;
+        strictly increasing in the pedal (:math:`\\partial T/\\partial p = T_{full} + D/p_0`
+        below ``p_0``).
+    """
+    blend = sp.Max(0, 1 - pedal / sp.Float(params.coast_pedal))
+    return pedal * full_load_torque(w_e, params) - blend * engine_drag_torque(w_e, params)
+
+
+class EngineTorqueError(ValueError):
+    """An engine torque that the pedal cannot give at that speed (the message names the reachable range)."""
+
+
+def _curves_at(w_e: float, params: PowertrainParameters) -> tuple[float, float]:
+    """``(T_full, D)`` [N m] at the engine speed ``w_e`` [rad/s], as numbers."""
+    w = sp.Float(w_e)
+    return float(full_load_torque(w, params)), float(engine_drag_torque(w, params))
+
+
+def engine_torque_at(pedal: float, w_e: float, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> float:
+    """:func:`engine_torque_map` as a number [N m] at ``pedal`` [-] and ``w_e`` [rad/s]."""
+    full, drag = _curves_at(w_e, params)
+    return pedal * full - max(0.0, 1.0 - pedal / params.coast_pedal) * drag
+
+
+def pedal_for_torque(torque: float, w_e: float, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> float:
+    """The pedal [-] at which the engine gives ``torque`` [N m] at ``w_e`` [rad/s] (the map inverted).
+
+    From the coast pedal up the map is linear, ``pedal = torque / T_full`` (the same
+    number as without drag); below it ``pedal = (torque + D) / (T_full + D/p_0)``.
+
+    Raises
+    ------
+    EngineTorqueError
+        For a torque outside ``[-D(w_e), T_full(w_e)]``, naming that range.
+    """
+    full, drag = _curves_at(w_e, params)
+    torque = float(torque)
+    speed = f"{w_e / rpm(1.0):.0f} rpm"
+    if not -drag <= torque <= full:
+        where = "above the full-load" if torque > full else "below the engine's drag"
+        raise EngineTorqueError(f"engine torque {torque:g} N m is {where} torque at {speed}: the pedal reaches "
+                                f"{-drag:.1f} .. {full:.0f} N m there (pedal 0 .. 1)")
+    p0 = params.coast_pedal
+    if torque >= p0 * full:
+        return torque / full
+    return (torque + drag) / (full + drag / p0)
+
+
 def converter_speed_ratio(w_pump: sp.Expr, w_turbine: sp.Expr,
                           params: PowertrainParameters = DEFAULT_POWERTRAIN) -> sp.Expr:
     """``SR = w_t / max(w_p, guard)`` clipped to ``[0, 1]`` (the forward-drive map) [-]."""
@@ -291,7 +374,7 @@ def powertrain(params: PowertrainParameters = DEFAULT_POWERTRAIN, *, lockup_defa
     b = Builder("powertrain")
 
     # engine and converter pump
-    engine_effort = PEDAL * full_load_torque(W_E, p) - TAU_INT
+    engine_effort = engine_torque_map(PEDAL, W_E, p) - TAU_INT
     b.add(Se(ENGINE_TORQUE, effort=engine_effort, signals=("pedal", "tau_int")), OneJunction(ENGINE_SHAFT),
           I(ENGINE, inertia=p.engine_pump_inertia, state=W_E.name))
     b.bond(ENGINE_TORQUE, ENGINE_SHAFT)

@@ -14,6 +14,17 @@ ratio ``TR(SR)``).  There, the pump torque is :math:`T_p = (\\omega_p / K)^2` wi
 torque-ratio breakpoints are the library's (SR 0, 0.25, 0.5, 0.75, 1.0); placing the same
 values at SR 0, 0.5, 0.75, 0.9, 1.0 would give an efficiency ``TR * SR`` above one (1.125
 at SR 0.75), a converter that creates energy.
+
+Engine drag (motoring friction).  With the pedal released the engine runs on fuel cut-off
+and absorbs its friction and pumping work: the **drag torque** ``D(n)``, rising with speed.
+[E] for a 2.0 l four-stroke, ``T = fmep V_d / (4 pi)``: a friction mean effective pressure
+of 0.95-2.5 bar gives 15 N m at 1000 rpm rising to 40 N m at 6000 rpm (Heywood's
+total-friction correlation ``fmep = 0.97 + 0.15 N + 0.05 N^2`` bar, ``N`` in 1000 rpm, gives
+19-58 N m for 2.0 l at wide-open throttle; a modern low-friction engine lies below it, the
+closed-throttle pumping work above, hence the rounded estimate).  The pedal is a
+driver-demand map between the two curves (see :func:`gearbox_models.powertrain.engine_torque_map`):
+``pedal * T_full(n)`` above the coast pedal ``p_0``, blending linearly into ``-D(n)`` at
+pedal 0 below it.
 """
 
 from __future__ import annotations
@@ -67,6 +78,7 @@ _POSITIVE = (
     "rolling_speed_epsilon",
     "speed_ratio_guard",
     "upshift_turbine_speed_rpm",
+    "coast_pedal",
 )
 _NON_NEGATIVE = ("halfshaft_damping", "rolling_resistance", "upshift_turbine_torque")
 
@@ -84,7 +96,15 @@ class PowertrainParameters:
         Converter turbine [kg m^2]; it turns with the gearbox input ring R3.
     full_load_speeds_rpm, full_load_torques
         Full-load engine torque curve: breakpoints [rpm] and torque [N m], interpolated
-        linearly, held constant outside the breakpoints.
+        linearly, held constant outside the breakpoints (the net, brake torque).
+    engine_drag_speeds_rpm, engine_drag_torques
+        Engine drag (motoring friction and pumping with the fuel cut off): breakpoints [rpm]
+        and the drag torque [N m] (positive, absorbed), interpolated linearly, held constant
+        outside the breakpoints.
+    coast_pedal
+        :math:`p_0 \\in (0, 1]` [-]: at or above it the engine delivers ``pedal * T_full``;
+        below it the demand blends linearly into ``-D`` at pedal 0 (``p_0 = 1`` is the plain
+        blend ``pedal * T_full - (1 - pedal) * D``).
     converter_k_speed_ratios, converter_capacity_factors
         Capacity factor ``K`` [rad/s/sqrt(N m)] over the speed ratio ``SR = w_t/w_p`` [-].
     converter_tr_speed_ratios, converter_torque_ratios
@@ -120,6 +140,9 @@ class PowertrainParameters:
     turbine_inertia: float = 0.05  # [E] turbine with damper, on the gearbox input shaft
     full_load_speeds_rpm: tuple[float, ...] = (1000.0, 1500.0, 4500.0, 6000.0)  # [E]
     full_load_torques: tuple[float, ...] = (200.0, 350.0, 350.0, 280.0)  # [E] ~2.0 l turbo gasoline
+    engine_drag_speeds_rpm: tuple[float, ...] = (1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0)  # [E]
+    engine_drag_torques: tuple[float, ...] = (15.0, 19.0, 24.0, 29.0, 34.0, 40.0)  # [E] 2.0 l, fmep ~0.95-2.5 bar
+    coast_pedal: float = 0.1  # [E] drive-by-wire map: zero net torque at 3-5 % pedal
     converter_k_speed_ratios: tuple[float, ...] = (0.0, 0.25, 0.50, 0.75, 0.90, 1.00)  # [S] Chrono generic
     converter_capacity_factors: tuple[float, ...] = (15.0, 15.0, 15.0, 16.0, 18.0, 35.0)  # [S] rad/s/sqrt(N m)
     converter_tr_speed_ratios: tuple[float, ...] = (0.0, 0.25, 0.50, 0.75, 1.00)  # [S] Chrono generic
@@ -156,6 +179,10 @@ class PowertrainParameters:
             problems.append(f"gearbox must be a GearboxParameters, found {type(self.gearbox).__name__}")
         problems += _curve_problems("full-load curve", self.full_load_speeds_rpm, self.full_load_torques,
                                     positive_x=True, positive_y=False)
+        problems += _curve_problems("engine drag curve", self.engine_drag_speeds_rpm, self.engine_drag_torques,
+                                    positive_x=True, positive_y=True)
+        if _is_number(self.coast_pedal) and self.coast_pedal > 1:
+            problems.append(f"coast_pedal must be in (0, 1], found {self.coast_pedal!r}")
         problems += _curve_problems("converter capacity factor", self.converter_k_speed_ratios,
                                     self.converter_capacity_factors, positive_x=False, positive_y=True)
         problems += _curve_problems("converter torque ratio", self.converter_tr_speed_ratios,
