@@ -22,19 +22,20 @@ Metrics added to those of :func:`~bondshift.scenarios.run_shift`
 ---------------------------------------------------------------
 ``constraint_violations``
     Samples of the shift window (PREP .. REINST) at which a clutch capacity is outside
-    :math:`[0, T_{max}]` of its pack, the engine cut is outside
-    :math:`[0, c_{max} T_{in}]`, or the engine (input) speed flares more than
+    :math:`[0, T_{max}]` of its pack, the engine torque intervention is outside
+    :math:`[-(T_{full} - T_{in}), c_{max} T_{in}]` (cut by at most :math:`c_{max}`, raised at
+    most to the full-load torque :func:`full_load_limit`), or the engine (input) speed flares more than
     :data:`FLARE_RPM` above its value at the start of the speed phase.
 ``solver_failures``, ``step_time_median_us``, ``step_time_p99_us``
     From the controller (:meth:`controllers.shift_control.ShiftController.stats`); the
     ramp has no speed-phase law (NaN step times, 0 failures).
 ``vdv_shift_mps175``
-    The VDV of the *change* of the vehicle acceleration from its value at t = 0.  The
-    simulator's ``vdv_mps175`` filters the acceleration with the Wd weighting starting at
-    rest, but the scenario starts accelerating at 2.2 m/s^2, so its start-up transient
-    (Wd's 0.4 Hz high-pass) dominates that VDV and is the same for every controller; Wd
-    has zero gain at DC, so subtracting the initial value is the response of a filter
-    that was in steady state at t = 0.
+    The VDV of the *change* of the vehicle acceleration from its value at t = 0.  Since the
+    simulator's ``vdv_mps175`` starts the Wd filter in steady state
+    (:func:`simulator.metrics.frequency_weighted`, ``steady_start``) the two are the same
+    (Wd has no gain at DC); kept as the check of that.  Before, the filter started at rest and
+    its start-up transient (Wd's 0.4 Hz high-pass on the initial 2.2 m/s^2) dominated
+    ``vdv_mps175`` for every controller alike.
 ``peak_jerk_after_torque_phase_mps3``
     Peak filtered jerk in SPEED and REINST only -- the part of the shift where the
     controllers differ (the phases before are shared).
@@ -49,6 +50,7 @@ import math
 import platform
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
@@ -56,16 +58,23 @@ from controllers.pid import PIDGains, PIDShiftSettings
 from controllers.ramps import RampSettings
 from controllers.shift_control import (
     MIMO_MPC_TUNING,
+    MIMO_SPEED_PHASE_TUNING,
+    MIMO_TRAJECTORY,
     MPC_TUNING,
     PID_GAINS,
     SHIFT_SETTINGS,
+    TRAJECTORY_PID_GAINS,
+    TRAJECTORY_PID_TRAJECTORY,
+    ModelInversion,
     MPCSpeedLaw,
     MPCTuning,
     PIDSpeedLaw,
     ShiftController,
     SignalNames,
+    TrajectoryPIDLaw,
 )
 from controllers.strategy import plan_shift
+from controllers.trajectory import OutputTorquePath, TrajectorySettings
 from gearbox_models.shift_table import shift_elements_of_shift
 from gearbox_models.vehicle_parameters import rpm
 
@@ -124,8 +133,10 @@ NOMINAL = ShiftScenario()
 BASE_TUNING = MPCTuning()
 """The fields :func:`tune_mpc_weights` does not tune come from here."""
 
-CONTROLLERS = ("ramp", "PID", "MPC", "MIMO MPC")
-"""The controllers of the head to head, in table order."""
+CONTROLLERS = ("ramp", "PID", "MPC", "MIMO MPC", "PID (trajectory)")
+"""The controllers of the head to head, in table order.  ``"PID (trajectory)"`` is the MIMO MPC's
+planned trajectory with PID feedback on the engine torque instead of the MPC
+(:class:`controllers.shift_control.TrajectoryPIDLaw`): what the plan alone is worth."""
 
 FLARE_RPM = 30.0
 """Input-speed flare above the speed-phase start that counts as a constraint violation [rpm]."""
@@ -177,7 +188,8 @@ def _limits(scenario: ShiftScenario) -> dict[str, float]:
 
 def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4, *,
                     gains: PIDGains | None = None, tuning: MPCTuning | None = None,
-                    settings: PIDShiftSettings | None = None, solver: str = "auto"):
+                    settings: PIDShiftSettings | None = None, solver: str = "auto",
+                    trajectory: TrajectorySettings | bool | None = None):
     """A controller of the head to head for ``scenario`` with target speed-phase duration ``duration`` [s].
 
     Parameters
@@ -192,6 +204,11 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
     settings
         Shared levels, timing and profile settings (default
         :data:`controllers.shift_control.SHIFT_SETTINGS`), with ``speed_time = duration``.
+    trajectory
+        MIMO MPC only: the planned output-torque path over the torque, speed and
+        reinstatement phases (:class:`controllers.trajectory.TrajectorySettings`, default
+        :data:`controllers.shift_control.MIMO_TRAJECTORY`); ``False`` for the speed-phase-only
+        MIMO MPC (the shared handover ramps, engine cut within ``[0, c_max T_in]``).
 
     Raises
     ------
@@ -210,19 +227,56 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
     s = replace(settings or SHIFT_SETTINGS, speed_time=float(duration))
     limits = _limits(scenario)
     cap_on = limits[GEARBOX_PREFIX + plan.oncoming]
-    gains = PID_GAINS if gains is None else gains
+    twin = kind == "PID (trajectory)"
+    gains = (TRAJECTORY_PID_GAINS if twin else PID_GAINS) if gains is None else gains
+    planned = kind in ("MIMO MPC", "PID (trajectory)") and trajectory is not False
+    if planned and trajectory in (None, True):
+        trajectory = TRAJECTORY_PID_TRAJECTORY if twin else MIMO_TRAJECTORY
+    path = mimo_trajectory(scenario, plan, duration, s, trajectory) if planned else None
     if kind == "PID":
         law = PIDSpeedLaw(plan, duration, gains, dt=scenario.dt, capacity=cap_on, settings=s)
+    elif kind == "PID (trajectory)":
+        law = TrajectoryPIDLaw(plan, duration, path, gains, dt=scenario.dt, capacity=cap_on, settings=s)
     else:
         mimo = kind == "MIMO MPC"
         if tuning is None:
-            tuning = MIMO_MPC_TUNING if mimo else MPC_TUNING
+            tuning = (MIMO_MPC_TUNING if path is not None else MIMO_SPEED_PHASE_TUNING) if mimo else MPC_TUNING
         law = MPCSpeedLaw(plan, duration, tuning, mimo=mimo, dt=scenario.dt, capacity=cap_on, settings=s,
-                          gains=gains, params=scenario.params, solver=solver)
+                          gains=gains, params=scenario.params, solver=solver, trajectory=path)
     signals = SignalNames(output_torque_scale=1.0 / scenario.params.final_drive_ratio)
     return ShiftController(plan, law, dt=scenario.dt, settings=s, element_prefix=GEARBOX_PREFIX,
                            inputs={"pedal": pedal, "grade": scenario.grade}, capacity_limit=limits,
-                           held={LOCKUP: LOCKUP_CAPACITY}, signals=signals)
+                           held={LOCKUP: LOCKUP_CAPACITY}, signals=signals, trajectory=path)
+
+
+def full_load_limit(scenario: ShiftScenario, plan) -> float:
+    """Smallest full-load engine torque over the shift's engine-speed range [N m] (the boost limit).
+
+    From the powertrain's full-load curve (linear between breakpoints, held outside) between
+    the synchronous speed of the new gear and 5 % above the old gear's.
+    """
+    p = scenario.params
+    lo, hi = sorted((plan.input_speed_end, 1.05 * plan.input_speed_start))
+    speeds = np.linspace(lo, hi, 64) / rpm(1.0)
+    return float(np.min(np.interp(speeds, p.full_load_speeds_rpm, p.full_load_torques)))
+
+
+def mimo_trajectory(scenario: ShiftScenario, plan, duration: float, settings: PIDShiftSettings,
+                    trajectory: TrajectorySettings | None = None) -> OutputTorquePath:
+    """The MIMO MPC's planned output-torque path (:mod:`controllers.trajectory`) for ``scenario``.
+
+    The engine may be raised up to :func:`full_load_limit` and cut to ``1 - max_cut_fraction``
+    of the input torque; the actuator torques follow from :class:`~controllers.shift_control.ModelInversion`
+    of the derived gearbox modes.
+    """
+    return OutputTorquePath(plan, trajectory or MIMO_TRAJECTORY, max_engine_torque=full_load_limit(scenario, plan),
+                            max_cut_fraction=settings.max_cut_fraction, hold_margin=settings.hold_margin,
+                            speed_time=float(duration), inversion=_model_inversion(scenario.params))
+
+
+@cache
+def _model_inversion(params) -> ModelInversion:
+    return ModelInversion(params)
 
 
 # ============================================================================== evaluation
@@ -241,7 +295,9 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
     res = run.results
     bounds = {f"cap_{e}": (0.0, DEFAULT_CLUTCHES[e].max_dynamic_torque) for e in DEFAULT_CLUTCHES
               if f"cap_{e}" in res.signals}
-    bounds["tau_int"] = (0.0, MAX_CUT_FRACTION * run.scenario.engine_torque)
+    # the engine may be cut by at most c_max of its torque, and raised up to its full-load torque
+    boost = full_load_limit(run.scenario, plan_for(run.scenario)) - run.scenario.engine_torque
+    bounds["tau_int"] = (-boost * (1 + 1e-9), MAX_CUT_FRACTION * run.scenario.engine_torque)
     m = compute_metrics(res, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
                         clutch_elements=tuple(run.metrics["clutch_energy_by_element_J"]), bounds=bounds).as_dict()
     out = {"constraint_violations": m["constraint_violations"]}
@@ -359,8 +415,7 @@ ROW_KEYS = ("speed_phase_s", "peak_jerk_mps3", "peak_jerk_after_torque_phase_mps
             "constraint_violations", "solver_failures", "step_time_median_us", "step_time_p99_us")
 """Metrics kept in the head-to-head rows (besides ``controller`` and ``target_s``)."""
 
-RATIO_KEYS = ("peak_jerk_mps3", "peak_jerk_after_torque_phase_mps3", "vdv_mps175", "vdv_shift_mps175",
-              "clutch_energy_J")
+RATIO_KEYS = ("peak_jerk_mps3", "peak_jerk_after_torque_phase_mps3", "vdv_mps175", "clutch_energy_J")
 
 
 def head_to_head(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftScenario = NOMINAL,
@@ -389,7 +444,7 @@ def head_to_head(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftSc
             block[kind] = row
             rows.append(row)
         pid = block.get("PID")
-        for kind in ("MPC", "MIMO MPC"):
+        for kind in ("MPC", "MIMO MPC", "PID (trajectory)"):
             if kind in block and pid is not None:
                 block[kind]["vs_PID"] = {k: block[kind][k] / pid[k] if pid[k] else math.nan for k in RATIO_KEYS}
     pid_rows = sorted((r for r in rows if r["controller"] == "PID"), key=lambda r: r["speed_phase_s"])
@@ -413,7 +468,7 @@ def _pid_at(pid_rows: Sequence[Mapping], duration: float, key: str) -> float:
 _COLUMNS = (("controller", "controller", "{:<9s}"), ("target_s", "T [s]", "{:5.2f}"),
             ("speed_phase_s", "speed [s]", "{:9.2f}"), ("peak_jerk_mps3", "jerk pk", "{:7.2f}"),
             ("peak_jerk_after_torque_phase_mps3", "pk SPD+RE", "{:9.2f}"), ("rms_jerk_mps3", "jerk rms", "{:8.2f}"),
-            ("vdv_mps175", "VDV", "{:5.3f}"), ("vdv_shift_mps175", "VDV dA", "{:6.3f}"),
+            ("vdv_mps175", "VDV", "{:5.3f}"),
             ("clutch_energy_J", "E_cl [J]", "{:8.0f}"), ("output_torque_dip_pct", "dip %", "{:5.1f}"),
             ("constraint_violations", "viol", "{:4d}"), ("solver_failures", "fail", "{:4d}"),
             ("step_time_median_us", "med us", "{:6.1f}"), ("step_time_p99_us", "p99 us", "{:6.1f}"))
@@ -496,24 +551,33 @@ def calibrate_landing(candidates: Sequence[float] = (0.25, 0.5, 1.0, 2.0), scena
 
 
 def tune_pid_gains(settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL, *,
-                   n_screen: int = 16, max_evaluations: int = 80, seed: int = 0):
+                   n_screen: int = 16, max_evaluations: int = 80, seed: int = 0, kind: str = "PID",
+                   x0: PIDGains | None = None):
     """Speed-phase PID gains by :func:`controllers.pid.tune_pid` on the mean :func:`shift_cost`.
 
     Box (log10): ``kp`` 1-100 1/s, ``ki`` 1-3000 1/s^2, ``kd`` 0.001-0.3 (as the PID's own
-    tuning); each evaluation simulates the three target durations.
+    tuning); each evaluation simulates the three target durations.  ``kind`` ``"PID"`` or
+    ``"PID (trajectory)"``; ``x0`` starts the search there (a second round: ``n_screen=1``).
     """
     from controllers.pid import tune_pid
 
-    return tune_pid(lambda g: tuning_cost("PID", scenario, gains=g, settings=settings),
+    if kind not in ("PID", "PID (trajectory)"):
+        raise ExperimentError(f"tune_pid_gains tunes 'PID' or 'PID (trajectory)', found {kind!r}")
+    return tune_pid(lambda g: tuning_cost(kind, scenario, gains=g, settings=settings),
                     {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3)}, n_screen=n_screen,
-                    max_evaluations=max_evaluations, seed=seed)
+                    max_evaluations=max_evaluations, seed=seed, x0=x0)
 
 
 MPC_BOUNDS = {"Np": (8.0, 40.0), "r_clutch": (1e-3, 10.0), "r_du_clutch": (0.05, 20.0),
               "disturbance_noise": (1e-3, 10.0)}
 """Log10 search box of the SISO MPC's tuning (``Np`` rounded to an integer)."""
-MIMO_BOUNDS = {**MPC_BOUNDS, "r_engine": (1e-3, 10.0), "r_du_engine": (0.05, 20.0)}
-"""Log10 search box of the MIMO MPC's tuning."""
+MIMO_BOUNDS = {**MPC_BOUNDS, "r_engine": (1e-3, 10.0), "r_du_engine": (0.05, 20.0),
+               "q_output": (1e-3, 10.0), "traj.handover_time": (0.06, 0.25), "traj.exponent": (2.0, 10.0)}
+"""Log10 search box of the MIMO MPC's tuning: weights, horizon, observer noise and (``traj.``) the
+planned trajectory's handover time [s] and slip-profile exponent."""
+TRAJECTORY_PID_BOUNDS = {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3),
+                         "traj.handover_time": (0.06, 0.25), "traj.exponent": (2.0, 10.0)}
+"""Log10 search box of ``"PID (trajectory)"``: the PID's gains box and the MIMO MPC's trajectory box."""
 
 
 @dataclass(frozen=True)
@@ -526,49 +590,73 @@ class MPCTuningResult:
     start_cost: float
     n_evaluations: int
     history: tuple[tuple[MPCTuning, float], ...]
+    trajectory: TrajectorySettings | None = None
 
 
 def tune_mpc_weights(kind: str, settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL, *,
                      gains: PIDGains | None = None, base: MPCTuning = BASE_TUNING,
                      bounds: Mapping[str, tuple[float, float]] | None = None, n_screen: int = 16,
-                     max_evaluations: int = 80, seed: int = 0) -> MPCTuningResult:
+                     max_evaluations: int = 80, seed: int = 0,
+                     x0: tuple[MPCTuning, TrajectorySettings | None] | None = None) -> MPCTuningResult:
     """MPC weights, horizon and observer noise on the same cost and budget as :func:`tune_pid_gains`.
+
+    Also tunes the gains and trajectory of ``"PID (trajectory)"`` (the MIMO MPC's plan with
+    PID feedback; box :data:`TRAJECTORY_PID_BOUNDS`, ``base`` :data:`TRAJECTORY_PID_GAINS`), so
+    that the plan alone gets the same search as the MPC that uses it.
 
     The procedure of :func:`controllers.pid.tune_pid` on :class:`MPCTuning` fields: a log10
     box (:data:`MPC_BOUNDS` / :data:`MIMO_BOUNDS`), a scrambled Sobol screening of
     ``n_screen`` points (the box centre first), then bounded adaptive Nelder-Mead from the
     best of them until ``max_evaluations`` cost evaluations are spent.  ``q`` stays 1 (only
-    the ratios of the weights matter), ``Nc`` stays ``base.Nc``.
+    the ratios of the weights matter), ``Nc`` stays ``base.Nc``.  ``x0`` (a tuning and, MIMO,
+    trajectory settings) replaces the box centre as the first screening point; with
+    ``n_screen=1`` the search is a second Nelder-Mead round from there.
     """
     from scipy.optimize import minimize
     from scipy.stats import qmc
 
-    if kind not in ("MPC", "MIMO MPC"):
-        raise ExperimentError(f"tune_mpc_weights tunes 'MPC' or 'MIMO MPC', found {kind!r}")
-    bounds = dict(bounds or (MIMO_BOUNDS if kind == "MIMO MPC" else MPC_BOUNDS))
+    if kind not in ("MPC", "MIMO MPC", "PID (trajectory)"):
+        raise ExperimentError(f"tune_mpc_weights tunes 'MPC', 'MIMO MPC' or 'PID (trajectory)', found {kind!r}")
+    if kind == "PID (trajectory)":
+        base = base if isinstance(base, PIDGains) else TRAJECTORY_PID_GAINS
+    default_bounds = {"MPC": MPC_BOUNDS, "MIMO MPC": MIMO_BOUNDS, "PID (trajectory)": TRAJECTORY_PID_BOUNDS}[kind]
+    bounds = dict(bounds or default_bounds)
+    keyword = "gains" if isinstance(base, PIDGains) else "tuning"
     names = list(bounds)
     lo = np.array([math.log10(bounds[n][0]) for n in names])
     hi = np.array([math.log10(bounds[n][1]) for n in names])
     history: list[tuple[MPCTuning, float]] = []
 
-    def tuning_at(z: np.ndarray) -> MPCTuning:
+    def split(z: np.ndarray) -> tuple[MPCTuning, TrajectorySettings | None]:
         values = {n: float(10.0 ** np.clip(zi, a, b)) for n, zi, a, b in zip(names, z, lo, hi, strict=True)}
         if "Np" in values:
             values["Np"] = max(base.Nc, round(values["Np"]))
-        return replace(base, **values)
+        traj = {n.removeprefix("traj."): values.pop(n) for n in list(values) if n.startswith("traj.")}
+        return replace(base, **values), (replace(MIMO_TRAJECTORY, **traj) if traj else None)
+
+    def tuning_at(z: np.ndarray) -> MPCTuning:
+        return split(z)[0]
+
+    trajectories: dict[int, TrajectorySettings | None] = {}
 
     def cost(z) -> float:
-        t = tuning_at(np.asarray(z, dtype=float))
+        t, traj = split(np.asarray(z, dtype=float))
+        extra = {"trajectory": traj} if traj is not None else {}
+        extra[keyword] = t
+        if keyword == "tuning":
+            extra["gains"] = gains
         try:
-            c = tuning_cost(kind, scenario, tuning=t, settings=settings, gains=gains)
+            c = tuning_cost(kind, scenario, settings=settings, **extra)
         except (ValueError, ArithmeticError, RuntimeError):
             c = 1e6
+        trajectories[len(history)] = traj
         history.append((t, c))
         return c
 
-    points = [0.5 * (lo + hi)]
-    unit = qmc.Sobol(len(names), scramble=True, seed=seed).random_base2(math.ceil(math.log2(n_screen - 1)))
-    points += [lo + u * (hi - lo) for u in unit[: n_screen - 1]]
+    points = [0.5 * (lo + hi) if x0 is None else _log_point(names, x0)]
+    if n_screen > 1:
+        unit = qmc.Sobol(len(names), scramble=True, seed=seed).random_base2(math.ceil(math.log2(n_screen - 1)))
+        points += [lo + u * (hi - lo) for u in unit[: n_screen - 1]]
     costs = [cost(p) for p in points]
     k = int(np.argmin(costs))
     simplex = np.tile(points[k], (len(names) + 1, 1))
@@ -578,8 +666,18 @@ def tune_mpc_weights(kind: str, settings: PIDShiftSettings, scenario: ShiftScena
     minimize(cost, points[k], method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
              options={"maxfev": max_evaluations - len(points), "xatol": 0.01, "fatol": 1e-4, "adaptive": True,
                       "initial_simplex": simplex})
-    best_t, best_c = min(history, key=lambda item: item[1])
-    return MPCTuningResult(best_t, best_c, tuning_at(points[k]), costs[k], len(history), tuple(history))
+    best = min(range(len(history)), key=lambda i: history[i][1])
+    best_t, best_c = history[best]
+    return MPCTuningResult(best_t, best_c, tuning_at(points[k]), costs[k], len(history), tuple(history),
+                           trajectories[best])
+
+
+def _log_point(names: Sequence[str], x0: tuple[MPCTuning, TrajectorySettings | None]) -> np.ndarray:
+    """``x0`` as the log10 search vector over ``names`` (``traj.`` names from its trajectory settings)."""
+    tuning, traj = x0
+    values = [getattr(traj or MIMO_TRAJECTORY, n.removeprefix("traj.")) if n.startswith("traj.") else
+              getattr(tuning, n) for n in names]
+    return np.log10(np.asarray(values, dtype=float))
 
 
 @dataclass(frozen=True)

@@ -85,14 +85,20 @@ from .mpc import DisturbanceObserver, LinearMPC, LinearPredictionModel, MPCSetti
 from .phases import Phase
 from .pid import PIDGains, PIDShiftSettings, SpeedPhasePID
 from .strategy import PhaseMachine, PhaseSettings, ShiftPlan
+from .trajectory import OutputTorquePath, TrajectorySettings
 
 __all__ = [
     "MIMO_MPC_TUNING",
+    "MIMO_SPEED_PHASE_TUNING",
+    "MIMO_TRAJECTORY",
     "MPC_TUNING",
     "PID_GAINS",
     "SHIFT_SETTINGS",
+    "TRAJECTORY_PID_GAINS",
+    "TRAJECTORY_PID_TRAJECTORY",
     "MPCSpeedLaw",
     "MPCTuning",
+    "ModelInversion",
     "PIDSpeedLaw",
     "ShiftControlError",
     "ShiftController",
@@ -100,8 +106,11 @@ __all__ = [
     "SignalNames",
     "SpeedPhaseLaw",
     "SpeedRequest",
+    "TrajectoryPIDLaw",
     "speed_phase_model",
+    "start_trajectory",
     "step_time_stats",
+    "trajectory_feedforward",
 ]
 
 
@@ -133,7 +142,7 @@ tracks the profile: it was calibrated once, with the PID at its previous default
 fixed for the PID and both MPCs.
 """
 
-PID_GAINS = PIDGains(kp=9.09, ki=8.84, kd=0.00811)
+PID_GAINS = PIDGains(kp=8.04, ki=4.02, kd=0.0166)
 """Speed-phase PID gains of the head to head (slip-acceleration units, see :class:`~controllers.pid.PIDGains`).
 
 How they were found (2026-12-13, :func:`bondshift.experiments.tune_pid_gains`,
@@ -157,6 +166,11 @@ drivetrain's ringing, so the cost asks for little of it; the integrator still cl
 last rad/s of slip so that the clutch locks (the feedforward alone leaves it creeping at
 about 1.2 rad/s, see docs/experiments.md).  Not a robust tuning: with a Stribeck friction
 law the speed phase takes 0.77 s instead of 0.4 s.
+
+Second round (same day, to give the MIMO MPC's nine tuned values and the PID's three the same
+chance): bounded Nelder-Mead from the first round's gains, 80 more evaluations
+(``tune_pid_gains(..., n_screen=1, x0=...)``, 46 s): ``kp`` 8.038, ``ki`` 4.025, ``kd`` 0.01664,
+cost 2.327 (from 2.353).  These are the stored values.
 """
 
 
@@ -170,6 +184,12 @@ class MPCTuning:
         Prediction horizon and number of free moves [samples].
     q
         Weight of the input-speed tracking error, scaled by ``y_scale`` [rad/s].
+    q_output
+        MIMO only: weight of the output-speed error against the output speed expected along
+        the planned output torque (0: the output speed is measured only).  With the output
+        torque a measured disturbance, what the MPC can still change of the output speed is
+        the reaction of the gearbox members it decelerates: this weight makes the clutch
+        carry that reaction instead of passing it to the drivetrain.
     r_clutch, r_engine
         Weights of the clutch request's deviation from its feedforward target and (MIMO)
         of the engine torque's deviation from the feedforward engine torque, scaled by
@@ -199,6 +219,7 @@ class MPCTuning:
     Np: int = 30
     Nc: int = 4
     q: float = 1.0
+    q_output: float = 0.0
     r_clutch: float = 0.05
     r_engine: float = 0.05
     r_du_clutch: float = 0.2
@@ -221,7 +242,7 @@ class MPCTuning:
                 raise ShiftControlError(f"MPC tuning {name} must be a positive integer, found {v!r}")
         if self.Nc > self.Np:
             raise ShiftControlError(f"MPC tuning Nc = {self.Nc} exceeds Np = {self.Np}")
-        for name in ("q", "r_clutch", "r_engine", "r_du_clutch", "r_du_engine", "process_noise"):
+        for name in ("q", "q_output", "r_clutch", "r_engine", "r_du_clutch", "r_du_engine", "process_noise"):
             _check(f"MPC tuning {name}", getattr(self, name), non_negative=True)
         for name in ("y_scale", "u_scale", "du_max_clutch", "du_max_engine", "disturbance_noise",
                      "measurement_noise", "clutch_target"):
@@ -240,8 +261,8 @@ class MPCTuning:
         blocks = self.blocks if self.geometric_blocks else None
         if mimo:
             return MPCSettings(
-                Np=self.Np, Nc=self.Nc, blocks=blocks, q={"w_R3": self.q}, y_scale=self.y_scale,
-                r={"dtau_Cl1": self.r_clutch, "dtau_in": self.r_engine},
+                Np=self.Np, Nc=self.Nc, blocks=blocks, q={"w_R3": self.q, "w_R2": self.q_output},
+                y_scale=self.y_scale, r={"dtau_Cl1": self.r_clutch, "dtau_in": self.r_engine},
                 r_du={"dtau_Cl1": self.r_du_clutch, "dtau_in": self.r_du_engine}, u_scale=self.u_scale,
                 du_max={"dtau_Cl1": self.du_max_clutch, "dtau_in": self.du_max_engine})
         return MPCSettings(
@@ -272,12 +293,13 @@ MPC_TUNING = MPCTuning(Np=9, Nc=4, r_clutch=8.44, r_du_clutch=2.64, disturbance_
 screening points (seed 0) then bounded Nelder-Mead, 80 evaluations.  Result ``Np`` 9,
 ``r_clutch`` 8.437, ``r_du_clutch`` 2.642, ``disturbance_noise`` 0.2229; cost 2.521
 (screening best 2.547) against the PID's 2.353.  Like the PID's, the optimum stays close
-to the feedforward (``r_clutch`` near the top of its box).
+to the feedforward (``r_clutch`` near the top of its box).  A second round like the PID's (Nelder-Mead from
+these values, 80 evaluations, 55 s) found nothing better: 2.5211 against 2.5214.
 """
 
-MIMO_MPC_TUNING = MPCTuning(Np=20, Nc=4, r_clutch=0.0062, r_engine=0.00745, r_du_clutch=0.760, r_du_engine=0.687,
-                            disturbance_noise=10.0)
-"""MIMO MPC tuning of the head to head (clutch request and engine torque corrected).
+MIMO_SPEED_PHASE_TUNING = MPCTuning(Np=20, Nc=4, r_clutch=0.0062, r_engine=0.00745, r_du_clutch=0.760,
+                                    r_du_engine=0.687, disturbance_noise=10.0)
+"""Tuning of the speed-phase-only MIMO MPC (the shared handover ramps, no trajectory; ``trajectory=False``).
 
 As :data:`MPC_TUNING` (31 s) with two more log10 parameters, ``r_engine`` 0.001-10 and
 ``r_du_engine`` 0.05-20; ``clutch_target`` stays 1 (the PID's split of the inertia torque
@@ -285,6 +307,47 @@ between clutch and engine).  Result ``Np`` 20, ``r_clutch`` 0.006195, ``r_engine
 ``r_du_clutch`` 0.7597, ``r_du_engine`` 0.6868, ``disturbance_noise`` 10 (the top of its
 box); cost 2.427 (screening best 2.457).
 """
+
+
+MIMO_MPC_TUNING = MPCTuning(Np=29, Nc=4, q_output=0.0436, r_clutch=2.37, r_engine=1.41, r_du_clutch=17.8,
+                            r_du_engine=13.5, disturbance_noise=0.0342)
+"""MIMO MPC tuning of the head to head: over the torque and speed phases along :data:`MIMO_TRAJECTORY`.
+
+Same cost, plant and procedure as :data:`PID_GAINS` (2026-12-13,
+:func:`bondshift.experiments.tune_mpc_weights`, box :data:`bondshift.experiments.MIMO_BOUNDS`:
+``Np``, ``r_clutch``, ``r_du_clutch``, ``disturbance_noise``, ``r_engine``, ``r_du_engine``,
+``q_output`` and the trajectory's ``handover_time`` and ``exponent``).  Round 1 (before
+``q_output`` existed): 16 Sobol points and Nelder-Mead, 80 evaluations, 97 s, cost 1.887.
+Round 2, like the PID's: Nelder-Mead from round 1's best with ``q_output`` 0.1, 80 evaluations,
+63 s: ``Np`` 29, ``q_output`` 0.0436, ``r_clutch`` 2.372, ``r_engine`` 1.414, ``r_du_clutch``
+17.83, ``r_du_engine`` 13.54, ``disturbance_noise`` 0.0342, handover 0.0654 s, exponent 8.56;
+cost 1.940 against the PID's 2.327 (the code changed between the rounds: the torque-phase
+engine torque now anticipates the rising oncoming capacity, so the costs of the rounds differ).
+Large move suppression on both MVs and a moderate ``r_clutch``: the clutch stays near the planned
+output torque, the engine steers the slip.
+"""
+
+MIMO_TRAJECTORY = TrajectorySettings(handover_time=0.0654, exponent=8.56, boost=True)
+"""The MIMO MPC's planned shift (:mod:`controllers.trajectory`), tuned with :data:`MIMO_MPC_TUNING`:
+a 65 ms handover with the engine raised (within its full-load torque), a front-loaded slip profile
+(:math:`p = 8.56`: a slip-time integral of 0.19 against the quintic's 0.5, stretched to cross zero
+when the quintic would) and the output torque falling along one line over the torque and speed
+phases."""
+
+
+TRAJECTORY_PID_GAINS = PIDGains(kp=23.3, ki=2497.0, kd=0.00881)
+"""Gains of :class:`TrajectoryPIDLaw` (the MIMO MPC's plan with PID feedback on the engine torque).
+
+Tuned like the MIMO MPC, gains and trajectory together (2026-12-13,
+:func:`bondshift.experiments.tune_mpc_weights` with ``"PID (trajectory)"``, box
+:data:`bondshift.experiments.TRAJECTORY_PID_BOUNDS`): round 1, 16 Sobol points and
+Nelder-Mead, 80 evaluations, cost 2.176; round 2, Nelder-Mead from there, 80 evaluations
+(65 s for both): ``kp`` 23.32, ``ki`` 2497, ``kd`` 0.00881, cost 2.148 (the MIMO MPC: 1.940,
+the PID: 2.327).
+"""
+
+TRAJECTORY_PID_TRAJECTORY = TrajectorySettings(handover_time=0.0933, exponent=3.77, boost=True)
+"""The trajectory tuned with :data:`TRAJECTORY_PID_GAINS` (a slower handover and a milder profile than the MPC's)."""
 
 
 def step_time_stats(times_s: Sequence[float]) -> tuple[float, float]:
@@ -417,6 +480,59 @@ class PIDSpeedLaw:
                 "speed_phase_samples": len(self.step_times)}
 
 
+class TrajectoryPIDLaw:
+    """The MIMO MPC's planned trajectory with PID feedback instead of the MPC (a check on the MPC's share).
+
+    Same plan as the MIMO MPC (:mod:`controllers.trajectory`: handover with the engine raised,
+    front-loaded slip profile, the output torque falling along one line): the oncoming clutch
+    follows the planned output torque open loop (:func:`trajectory_feedforward`), and the
+    engine torque closes the loop on the slip, :math:`T_e = T_{e,ff} - \\Delta u/|k_{on}|`,
+    where :math:`\\Delta u` is :class:`~controllers.pid.SpeedPhasePID`'s correction of the
+    clutch request (the same plant gain: one newton metre less at the input through the
+    clutch or the engine decelerates the input alike).
+
+    Parameters
+    ----------
+    plan, duration, gains, dt, capacity, settings
+        As :class:`PIDSpeedLaw`.
+    trajectory
+        The planned path (shared with :class:`ShiftController`).
+    """
+
+    name = "PID (trajectory)"
+
+    def __init__(self, plan: ShiftPlan, duration: float, trajectory: OutputTorquePath, gains: PIDGains = PID_GAINS,
+                 *, dt: float = 0.01, capacity: float = math.inf, settings: PIDShiftSettings = SHIFT_SETTINGS):
+        if not isinstance(trajectory, OutputTorquePath):
+            raise ShiftControlError(f"trajectory must be an OutputTorquePath, found {type(trajectory).__name__}")
+        self.pid = _speed_pid(plan, gains, dt, duration, capacity, settings)
+        self.trajectory, self.dt, self.capacity, self.preview = trajectory, float(dt), float(capacity), settings.preview
+        self.k_on = abs(plan.oncoming_static)
+        self.step_times: list[float] = []
+
+    def start(self, t: float, signals: ShiftSignals) -> float:
+        """Start the (front-loaded) profile and the drive level at the measured oncoming capacity."""
+        duration = self.pid.start(t, signals.slip, signals.input_torque, signals.input_speed)
+        return start_trajectory(self.pid, self.trajectory, t, signals.oncoming_capacity / self.k_on, duration)
+
+    def step(self, t: float, signals: ShiftSignals) -> SpeedRequest:
+        """Clutch on the path; engine = its feedforward less the PID's correction over :math:`|k_{on}|`."""
+        t0 = time.perf_counter()
+        out = self.pid.step(t, signals.slip, signals.input_torque, signals.input_speed)
+        clutch, engine = trajectory_feedforward(self.trajectory, self.pid, np.array([t]), self.dt, self.preview,
+                                                self.capacity)
+        lo, hi = self.trajectory.engine_bounds()
+        engine = min(max(float(engine[0]) - (out.capacity - out.feedforward) / self.k_on, lo), hi)
+        self.step_times.append(time.perf_counter() - t0)
+        return SpeedRequest(float(clutch[0]), signals.input_torque - engine)
+
+    def stats(self) -> dict[str, float]:
+        """``step_time_median_us``, ``step_time_p99_us``, ``solver_failures`` (always 0)."""
+        med, p99 = step_time_stats(self.step_times)
+        return {"step_time_median_us": med, "step_time_p99_us": p99, "solver_failures": 0,
+                "speed_phase_samples": len(self.step_times)}
+
+
 def _speed_pid(plan: ShiftPlan, gains: PIDGains, dt: float, duration: float, capacity: float,
                s: PIDShiftSettings) -> SpeedPhasePID:
     return SpeedPhasePID(plan, gains, dt, duration, capacity=capacity, intervention=s.intervention,
@@ -430,8 +546,8 @@ _OUTPUTS = {"w_R3": "f(set3.I_R3)", "w_R2": "f(rav.I_R2)"}
 
 
 @cache
-def _gearbox_functions(params):
-    """Generated functions of the 3->4 speed-phase mode (Cl2 locked), engine side lumped into R3."""
+def _gearbox_functions(params, locked: tuple[str, ...] = ("Cl2",)):
+    """Generated functions of a gearbox mode (default the 3->4 speed phase: Cl2 locked), engine side lumped into R3."""
     from codegen import make_functions
     from gearbox_models.seven_speed import seven_speed
 
@@ -439,8 +555,57 @@ def _gearbox_functions(params):
     inertias = dict(params.gearbox_inertias)
     inertias["R3"] = inertias["R3"] + params.engine_pump_inertia + params.turbine_inertia
     graph = seven_speed(g.h1, g.h2, g.h3, inertias=inertias)
-    return make_functions(graph.derive({"Cl2": "locked"}), _OUTPUTS, parameters={}, jacobians=False,
-                          inputs=list(_GEARBOX_INPUTS), name="speed_phase_34")
+    name = "speed_phase_34" if locked == ("Cl2",) else "mode_" + "_".join(locked)
+    return make_functions(graph.derive({e: "locked" for e in locked}), _OUTPUTS, parameters={}, jacobians=False,
+                          inputs=list(_GEARBOX_INPUTS), name=name)
+
+
+class ModelInversion:
+    """Actuator torques for a planned output torque, from the derived gearbox modes of the 3 -> 4 shift.
+
+    The generated functions of two modes (engine, pump and turbine inertia lumped into R3)
+    give the output-speed map :math:`\\dot y = C B u` (:math:`C A = 0`: no damping inside the
+    gearbox), with :math:`y = (\\omega_{R3}, \\omega_{R2})` and
+    :math:`u = (T_{Cl1}, .., T_{out}, T_{in})`:
+
+    * torque phase, ``{Cl2, Cl3}`` locked (one degree of freedom): the engine torque for which
+      the output accelerates at the expected rate under the planned output torque and the
+      measured oncoming torque, :math:`T_{in} = (\\dot\\omega_{out} - b_{1} T_1 - b_{out}
+      T_{out}) / b_{in}` (the row of :math:`\\omega_{R2}`);
+    * speed phase, ``{Cl2}`` locked (two): the oncoming torque and the engine torque that give
+      the profile's input acceleration and the expected output acceleration under the
+      planned output torque, a 2 x 2 solve.
+
+    Unlike :class:`~controllers.trajectory.StaticInversion` this keeps the inertia of every
+    gearbox member (the decelerating planetary members load the output in the speed phase).
+    """
+
+    def __init__(self, params=None):
+        from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
+
+        params = DEFAULT_POWERTRAIN if params is None else params
+        i1, iout, iin = (_GEARBOX_INPUTS.index(n) for n in ("tau_Cl1", "tau_out", "tau_in"))
+        _, B, C, _ = _gearbox_functions(params, ("Cl2", "Cl3")).continuous()
+        row = (C @ B)[1]
+        self._torque = (row[i1], row[iout], row[iin])
+        _, B, C, _ = _gearbox_functions(params).continuous()
+        CB = C @ B
+        self._M = np.array([[CB[0, i1], CB[0, iin]], [CB[1, i1], CB[1, iin]]])
+        self._Minv = np.linalg.inv(self._M)
+        self._b_out = CB[:, iout]
+
+    def torque_phase_engine(self, output_torque: float, oncoming: float, output_acceleration: float = 0.0) -> float:
+        """Engine torque [N m] in the torque phase (class docstring)."""
+        b1, bout, bin_ = self._torque
+        return (output_acceleration - b1 * oncoming - bout * output_torque) / bin_
+
+    def speed_phase(self, output_torque, input_acceleration, output_acceleration=0.0):
+        """``(oncoming torque, engine torque)`` [N m] in the speed phase (class docstring); arrays broadcast."""
+        P = np.asarray(output_torque, dtype=float)
+        rhs0 = np.asarray(input_acceleration, dtype=float) - self._b_out[0] * P
+        rhs1 = np.asarray(output_acceleration, dtype=float) - self._b_out[1] * P
+        Mi = self._Minv
+        return Mi[0, 0] * rhs0 + Mi[0, 1] * rhs1, Mi[1, 0] * rhs0 + Mi[1, 1] * rhs1
 
 
 @cache
@@ -501,6 +666,62 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
 
 MODEL_MD = ("tau_Cl3", "tau_in", "tau_out")
 """Measured disturbances of :func:`speed_phase_model` before the feedforward capacity ``ff(tau_Cl1)``."""
+
+
+def start_trajectory(pid: SpeedPhasePID, trajectory: OutputTorquePath, t: float, drive: float,
+                     duration: float) -> float:
+    """Front-load ``pid``'s slip profile (the shared reference), start the drive level at ``drive`` [N m].
+
+    The front-loaded profile is stretched so that it crosses zero slip when the quintic of the
+    same ``duration`` would (:math:`T_p = T\\,\\tau_{0,quintic}/\\tau_{0,p}`): the speed phase
+    then lasts as long as the baselines', and only the shape differs.  The path reaches the
+    input torque at that crossing.  Returns the stretched duration [s].
+    """
+    from dataclasses import replace
+
+    quintic = pid.profile
+    s0, s_l = quintic.w_start, -quintic.w_end
+    level = s0 / (s0 + s_l) if s0 + s_l > 0 else 1.0
+    front = replace(quintic, exponent=trajectory.settings.exponent)
+    crossing = _crossing(front.shape, level)
+    stretched = duration * _crossing(quintic.shape, level) / max(crossing, 1e-6)
+    pid.profile = replace(front, duration=stretched)
+    trajectory.start_speed_phase(t, drive, stretched, crossing)
+    return stretched
+
+
+def trajectory_feedforward(trajectory: OutputTorquePath, pid: SpeedPhasePID, tu: np.ndarray, dt: float,
+                           preview: float, capacity: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clutch request and engine torque [N m] at the times ``tu`` from the drive level and the profile.
+
+    The planned output torque :math:`i_{new} D(t)` and the profile's input acceleration
+    :math:`\\dot\\omega_r = G \\dot s_r + i_{new}\\dot\\omega_{out}` through the trajectory's
+    inversion: the clutch at :math:`t + t_p` (actuator preview), the engine (which acts at once)
+    at the middle of the sample, :math:`t + h/2`; clipped to ``[0, capacity]`` and the engine
+    bounds.
+    """
+    p, inv = pid.profile, trajectory.inversion
+    i_new, G = pid.plan.to_ratio, pid.G
+    tp, tm = tu + preview, tu + 0.5 * dt
+    lo, hi = trajectory.engine_bounds()
+    out = [i_new * trajectory.drive(x) for x in (tp, tm)]
+    acc = [trajectory.output_acceleration(P) for P in out]
+    w_dot = [G * p.derivative(x) + i_new * a for x, a in zip((tp, tm), acc, strict=True)]
+    clutch, _ = inv.speed_phase(out[0], w_dot[0], acc[0])
+    _, engine = inv.speed_phase(out[1], w_dot[1], acc[1])
+    return np.clip(clutch, 0.0, capacity), np.clip(engine, lo, hi)
+
+
+def _crossing(shape, level: float) -> float:
+    """The :math:`\\tau \\in [0, 1]` where the increasing ``shape(tau)`` reaches ``level`` (bisection)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if float(shape(mid)) < level:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 class MPCSpeedLaw:
@@ -570,9 +791,13 @@ class MPCSpeedLaw:
     def __init__(self, plan: ShiftPlan, duration: float, tuning: MPCTuning | None = None, *, mimo: bool = False,
                  dt: float = 0.01, capacity: float = 740.0, settings: PIDShiftSettings = SHIFT_SETTINGS,
                  gains: PIDGains = PID_GAINS, params=None, actuator=None, solver: str = "auto",
-                 fallback_solver: str | None = "numpy"):
+                 fallback_solver: str | None = "numpy", trajectory: OutputTorquePath | None = None):
         if not isinstance(plan, ShiftPlan):
             raise ShiftControlError(f"plan must be a ShiftPlan, found {type(plan).__name__}")
+        if trajectory is not None and not (mimo and isinstance(trajectory, OutputTorquePath)):
+            raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
+                                    f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
+        self.trajectory = trajectory
         if (plan.from_gear, plan.to_gear, plan.shift_type.value) != ("3", "4", "POUS"):
             raise ShiftControlError(f"the MPC's prediction model is the 3->4 speed phase; found the "
                                     f"{plan.shift_type.value} {plan.from_gear}->{plan.to_gear}")
@@ -581,6 +806,7 @@ class MPCSpeedLaw:
         if not isinstance(tuning, MPCTuning):
             raise ShiftControlError(f"tuning must be MPCTuning, found {type(tuning).__name__}")
         self.name = "MIMO MPC" if mimo else "MPC"
+        self.trajectory = trajectory
         self.plan, self.tuning, self.mimo, self.s = plan, tuning, bool(mimo), settings
         self.dt = _check("dt", dt, positive=True)
         self.capacity = _check("capacity", capacity, positive=True)
@@ -646,6 +872,8 @@ class MPCSpeedLaw:
     def start(self, t: float, signals: ShiftSignals) -> float:
         """Start the profile (shared with the shadow PID), the feedforward's actuator state and the observer."""
         duration = self.pid.start(t, signals.slip, signals.input_torque, signals.input_speed)
+        if self.trajectory is not None:
+            duration = self._start_trajectory(t, signals, duration)
         self._sign = 1.0 if signals.slip >= 0 else -1.0
         self._w_out = self._output_speed(signals.input_speed, signals.slip)
         x = self._Cinv @ np.array([signals.input_speed, signals.output_speed])
@@ -664,6 +892,12 @@ class MPCSpeedLaw:
             self.mpc.u_prev[0] = signals.oncoming_request
         return duration
 
+    def _start_trajectory(self, t: float, signals: ShiftSignals, duration: float) -> float:
+        return start_trajectory(self.pid, self.trajectory, t, signals.oncoming_capacity / self.k_on, duration)
+
+    def _trajectory_feedforward(self, tu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return trajectory_feedforward(self.trajectory, self.pid, tu, self.dt, self.preview, self.capacity)
+
     def _fallback(self, y, reference, u_prev) -> np.ndarray:
         """The shadow PID's request as a correction of the feedforward."""
         on, engine = self._pid_request
@@ -681,10 +915,14 @@ class MPCSpeedLaw:
         p = self.pid.profile
         R, D = self._R, self._D
         R[:, 0] = self.i_new * (self._w_out + self.a_out * self._ty) + self._sign * p.value(t + self._ty) / self.g_on
+        R[:, 1] = self._w_out + self.a_out * self._ty
         tu = t + self._tu
-        engine_ff = T_in - self._cut(tu, T_in)
-        u_ff = self._clutch_feedforward(tu, T_in) if self.tuning.feedforward else np.zeros(tu.size)
-        if self.mimo and self.tuning.clutch_target != 1.0:
+        if self.trajectory is not None:
+            u_ff, engine_ff = self._trajectory_feedforward(tu)
+        else:
+            engine_ff = T_in - self._cut(tu, T_in)
+            u_ff = self._clutch_feedforward(tu, T_in) if self.tuning.feedforward else np.zeros(tu.size)
+        if self.mimo and self.trajectory is None and self.tuning.clutch_target != 1.0:
             # move part of the clutch's torque to the engine: the speed profile stays the same
             shift = (1.0 - self.tuning.clutch_target) * u_ff
             engine_ff = np.maximum(engine_ff - shift / self.k_on, (1.0 - self.cmax) * T_in)
@@ -701,8 +939,9 @@ class MPCSpeedLaw:
         D[:, 0], D[:, 1], D[:, 2] = signals.offgoing_torque, engine_ff, signals.output_torque
         self._u_ff, self._e_ff = float(u_ff[0]), float(engine_ff[0])
         if self.mimo:
-            u_min = np.array([-self._u_ff, (1.0 - self.cmax) * T_in - self._e_ff])
-            u_max = np.array([self.capacity - self._u_ff, T_in - self._e_ff])
+            e_lo, e_hi = self.trajectory.engine_bounds() if self.trajectory else ((1.0 - self.cmax) * T_in, T_in)
+            u_min = np.array([-self._u_ff, e_lo - self._e_ff])
+            u_max = np.array([self.capacity - self._u_ff, e_hi - self._e_ff])
         else:
             u_min, u_max = np.array([-self._u_ff]), np.array([self.capacity - self._u_ff])
         y = np.array([signals.input_speed, signals.output_speed])
@@ -714,7 +953,10 @@ class MPCSpeedLaw:
             self._history[:-1] = self._history[1:]
             self._history[-1] = self._u_ff
         on = min(max(self._u_ff + float(du[0]), 0.0), self.capacity)
-        if self.mimo:
+        if self.mimo and self.trajectory is not None:
+            lo, hi = self.trajectory.engine_bounds()
+            cut = T_in - min(max(self._e_ff + float(du[1]), lo), hi)  # negative: the engine is raised
+        elif self.mimo:
             engine = self._e_ff + float(du[1])
             cut = min(max(T_in - engine, 0.0), self.cmax * max(T_in, 0.0))
         else:
@@ -781,9 +1023,13 @@ class ShiftController:
                  settings: PIDShiftSettings = SHIFT_SETTINGS, phases: PhaseSettings = _PHASES,
                  element_prefix: str = "", inputs: Mapping[str, float] | None = None,
                  intervention_input: str = "tau_int", capacity_limit: Mapping[str, float] | None = None,
-                 held: Mapping[str, float] | None = None, signals: SignalNames = SignalNames()):
+                 held: Mapping[str, float] | None = None, signals: SignalNames = SignalNames(),
+                 trajectory: OutputTorquePath | None = None):
         if not isinstance(plan, ShiftPlan):
             raise ShiftControlError(f"plan must be a ShiftPlan, found {type(plan).__name__}")
+        if trajectory is not None and not isinstance(trajectory, OutputTorquePath):
+            raise ShiftControlError(f"trajectory must be an OutputTorquePath, found {type(trajectory).__name__}")
+        self.trajectory = trajectory
         if plan.shift_type.value != "POUS":
             raise ShiftControlError(f"ShiftController runs power-on upshifts; {plan.from_gear}->{plan.to_gear} at "
                                     f"{plan.input_torque} N m is a {plan.shift_type.value}")
@@ -864,6 +1110,8 @@ class ShiftController:
         if phase is not self._phase:
             self._phase = phase
             self._entry = (t, self._req[0], self._req[2])
+            if phase is Phase.TORQUE and self.trajectory is not None:
+                self.trajectory.start_torque_phase(t, self.dt)
             if phase is Phase.SPEED:
                 duration = self.law.start(t, sig)
                 self.machine.speed_timeout = max(self.machine.speed_timeout, duration + self.s.timeout_margin)
@@ -885,6 +1133,8 @@ class ShiftController:
             return 0.0, self.off_clamp, 0.0
         if phase is Phase.PREP:
             return s.fill_request, self.off_hold, 0.0
+        if phase is Phase.TORQUE and self.trajectory is not None:
+            return self.trajectory.torque_phase(t, on0, sig.oncoming_capacity, s.fill_request)
         if phase is Phase.TORQUE:
             r = min(1.0, (t - t0) / s.torque_time)
             on = on0 + r * (max(self.k_on * abs(sig.input_torque), s.fill_request) - on0)
@@ -896,5 +1146,6 @@ class ShiftController:
             return req.oncoming, 0.0, req.cut
         if phase is Phase.REINST:
             r = min(1.0, (t - t0) / self.machine.settings.reinst_time)
-            return on0 + r * (self.on_clamp - on0), 0.0, (1.0 - r) * cut0
+            cut = self.trajectory.reinstatement_cut(cut0, r) if self.trajectory is not None else (1.0 - r) * cut0
+            return on0 + r * (self.on_clamp - on0), 0.0, cut
         return self.on_clamp, 0.0, 0.0

@@ -275,16 +275,25 @@ def wd_sos(fs: float) -> np.ndarray:
 
 
 def frequency_weighted(
-    time: Any, acceleration: Any, *, sample_rate_hz: float | None = None
+    time: Any, acceleration: Any, *, sample_rate_hz: float | None = None, steady_start: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """The Wd frequency-weighted acceleration :math:`a_w` [m/s^2] (causal filter, as a real seat would feel it).
 
-    Returns the uniform time grid [s] and :math:`a_w` on it; the filter starts at rest at the
-    first sample (so a record that does not start at rest shows a start-up transient).
+    Returns the uniform time grid [s] and :math:`a_w` on it.  With ``steady_start`` (default)
+    the filter starts in the steady state of the first sample's acceleration, as if the car had
+    been accelerating like that for ever (``scipy.signal.sosfilt_zi``; Wd has no DC gain, so a
+    record that starts at a steady 2 m/s^2 starts at :math:`a_w = 0`).  ``False`` starts the
+    filter at rest: a record that does not start at zero acceleration then begins with the
+    0.4 Hz high-pass's start-up transient, which dominates the VDV of a shift from a steady
+    acceleration (the simulator's records before 2026-12-13 were scored that way).
     """
     t, a = _arrays(time, acceleration, "frequency_weighted")
     tu, au, fs = _uniform(t, a, sample_rate_hz)
-    return tu, sps.sosfilt(wd_sos(fs), au)
+    sos = wd_sos(fs)
+    if not steady_start or au.size == 0:
+        return tu, sps.sosfilt(sos, au)
+    aw, _ = sps.sosfilt(sos, au, zi=sps.sosfilt_zi(sos) * au[0])
+    return tu, aw
 
 
 def vdv(
@@ -294,19 +303,21 @@ def vdv(
     window: tuple[float, float] | None = None,
     sample_rate_hz: float | None = None,
     k: float = 1.0,
+    steady_start: bool = True,
 ) -> float:
     r"""Vibration dose value :math:`\mathrm{VDV} = \left(\int_W (k\,a_w(t))^4\,dt\right)^{1/4}` [m/s^1.75].
 
     :math:`a_w` is the acceleration weighted with Wd (:func:`frequency_weighted`, filtered over the
     whole record), integrated trapezoidally over ``window`` (default: the whole record).  ISO
     2631-1 §7.2.3 multiplies x-axis values by :math:`k = 1.4` for health assessment; the default
-    :math:`k = 1` gives the plain weighted axis value.
+    :math:`k = 1` gives the plain weighted axis value.  ``steady_start``: see
+    :func:`frequency_weighted`.
 
     For :math:`a = A\sin(2\pi f t)` in steady state,
     :math:`\mathrm{VDV} = k\,|W_d(f)|\,A\,(3T/8)^{1/4}` over a whole number of half periods of
     duration :math:`T`.
     """
-    tu, aw = frequency_weighted(time, acceleration, sample_rate_hz=sample_rate_hz)
+    tu, aw = frequency_weighted(time, acceleration, sample_rate_hz=sample_rate_hz, steady_start=steady_start)
     return float(_integrate(tu, (k * aw) ** 4, window) ** 0.25)
 
 

@@ -73,8 +73,13 @@ def test_no_constraint_violations(runs, kind):
     m = runs[kind]
     assert m["constraint_violations"] == 0 and m["flare_samples"] == 0
     r = m["_run"].results
-    assert np.all(r["tau_int"] >= 0) and np.all(r["tau_int"] <= 0.8 * 250.0 + 1e-9)
+    # cut by at most 80 % of the driver's 250 N m; raised (MIMO only) at most to the full load, 350 N m
+    boost = 100.0 if kind == "MIMO MPC" else 0.0
+    assert np.all(r["tau_int"] >= -boost - 1e-9) and np.all(r["tau_int"] <= 0.8 * 250.0 + 1e-9)
+    assert np.all(r["tau_engine"] <= 350.0 + 1e-6)
     assert np.all(r["cap_Cl1"] >= 0) and np.all(r["cap_Cl1"] <= 741.0)
+    if kind == "MIMO MPC":
+        assert np.min(r["tau_int"]) < -20.0  # the engine is raised in the handover
 
 
 @pytest.mark.parametrize("kind", CLOSED)
@@ -140,24 +145,29 @@ def test_a_failing_solver_hands_every_sample_to_the_pid(runs):
 
 # ============================================================================ head to head
 def test_head_to_head_at_0_4_s():
-    """What was measured at 0.4 s (docs/experiments.md): the MPC ties the PID, the MIMO MPC saves a little heat.
+    """What was measured at 0.4 s (docs/experiments.md), with margins.
 
-    * both closed loops have their peak jerk in the torque phase (the handover ramps every
-      controller shares), 4.3 m/s^3, against 28 m/s^3 for the ramps;
-    * the MPC's peak jerk and clutch energy are within a few percent of the PID's (not the
-      30 % / 20 % the issue targets);
-    * the MIMO MPC dissipates about 3.5 % less clutch heat than the PID at the same target.
+    * the SISO MPC, on the thesis' phase structure, ties the PID: both have their peak jerk in
+      the torque phase every controller of that structure shares (4.3 m/s^3, the ramps 28);
+    * the MIMO MPC, over the torque and speed phases along its planned output torque, meets
+      the issue's target against the tuned PID at the same speed-phase duration: peak jerk
+      0.69, VDV 0.66 and clutch energy 0.79 of the PID's (asserted with a few points of margin);
+    * its PID twin on the same plan (``PID (trajectory)``) gains part of that, not all.
     """
     rows = {r["controller"]: r for r in head_to_head((TARGET,))}
-    ramp, pid, mpc, mimo = (rows[k] for k in ("ramp", "PID", "MPC", "MIMO MPC"))
-    for r in (pid, mpc, mimo):
+    ramp, pid, mpc, mimo, twin = (rows[k] for k in ("ramp", "PID", "MPC", "MIMO MPC", "PID (trajectory)"))
+    for r in (pid, mpc, mimo, twin):
         assert r["completed"] and r["constraint_violations"] == 0
         assert r["peak_jerk_mps3"] < 0.25 * ramp["peak_jerk_mps3"]
     for r in (pid, mpc):
         assert r["peak_jerk_after_torque_phase_mps3"] < r["peak_jerk_mps3"]  # the peak is in the shared phases
     assert mpc["peak_jerk_mps3"] <= 1.05 * pid["peak_jerk_mps3"]
     assert mpc["vs_PID"]["clutch_energy_J"] == pytest.approx(1.0, abs=0.03)
-    assert mimo["vs_PID"]["clutch_energy_J"] < 0.99
+    assert mimo["speed_phase_s"] <= TARGET and abs(mimo["speed_phase_s"] - pid["speed_phase_s"]) <= 0.02
+    assert mimo["vs_PID"]["peak_jerk_mps3"] < 0.75
+    assert mimo["vs_PID"]["vdv_mps175"] < 0.72
+    assert mimo["vs_PID"]["clutch_energy_J"] < 0.82
+    assert mimo["vs_PID"]["clutch_energy_J"] < twin["vs_PID"]["clutch_energy_J"] + 0.05
     assert mpc["solver_failures"] == mimo["solver_failures"] == 0
     table = format_table(list(rows.values()))
     assert "MIMO MPC" in table and "ratio to the PID" in table

@@ -97,6 +97,16 @@ def test_vdv_of_sine_is_analytic():
     assert vdv(t, a, window=window, k=1.4) == pytest.approx(1.4 * expected, rel=2e-3)
 
 
+def test_vdv_of_a_steady_acceleration_is_zero_from_a_steady_start():
+    """Wd has no DC gain: a car accelerating steadily feels nothing, unless the filter starts at rest."""
+    t = np.arange(0.0, 3.0, 1e-3)
+    a = np.full_like(t, 2.2)
+    assert vdv(t, a) == pytest.approx(0.0, abs=1e-9)
+    assert vdv(t, a, steady_start=False) > 0.5  # the 0.4 Hz high-pass's start-up transient
+    step = np.where(t < 1.0, 2.2, 1.2)  # the same 1 m/s^2 step from rest or from 2.2 m/s^2
+    assert vdv(t, step) == pytest.approx(vdv(t, step - 2.2), rel=1e-9)
+
+
 # --- phases, torque dip -----------------------------------------------------------------------
 
 
