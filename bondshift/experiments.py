@@ -24,8 +24,8 @@ Metrics added to those of :func:`~bondshift.scenarios.run_shift`
     Samples of the shift window (PREP .. REINST) at which a clutch capacity is outside
     :math:`[0, T_{max}]` of its pack, the engine torque intervention is outside
     :math:`[-(T_{full} - T_{in}), c_{max} T_{in}]` (cut by at most :math:`c_{max}`, raised at
-    most to the full-load torque :func:`full_load_limit`), or the engine (input) speed flares more than
-    :data:`FLARE_RPM` above its value at the start of the speed phase.
+    most to the full-load torque, :func:`bondshift.scenarios.full_load_limit`), or the engine
+    (input) speed flares more than :data:`FLARE_RPM` above its value at the start of the speed phase.
 ``solver_failures``, ``step_time_median_us``, ``step_time_p99_us``
     From the controller (:meth:`controllers.shift_control.ShiftController.stats`); the
     ramp has no speed-phase law (NaN step times, 0 failures).
@@ -86,6 +86,7 @@ from .scenarios import (
     ShiftScenario,
     _locked_elements,
     build_plant,
+    full_load_limit,
     gear_numbers,
     initial_state,
     ramp_controller,
@@ -249,27 +250,15 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
                            held={LOCKUP: LOCKUP_CAPACITY}, signals=signals, trajectory=path)
 
 
-def full_load_limit(scenario: ShiftScenario, plan) -> float:
-    """Smallest full-load engine torque over the shift's engine-speed range [N m] (the boost limit).
-
-    From the powertrain's full-load curve (linear between breakpoints, held outside) between
-    the synchronous speed of the new gear and 5 % above the old gear's.
-    """
-    p = scenario.params
-    lo, hi = sorted((plan.input_speed_end, 1.05 * plan.input_speed_start))
-    speeds = np.linspace(lo, hi, 64) / rpm(1.0)
-    return float(np.min(np.interp(speeds, p.full_load_speeds_rpm, p.full_load_torques)))
-
-
 def mimo_trajectory(scenario: ShiftScenario, plan, duration: float, settings: PIDShiftSettings,
                     trajectory: TrajectorySettings | None = None) -> OutputTorquePath:
     """The MIMO MPC's planned output-torque path (:mod:`controllers.trajectory`) for ``scenario``.
 
-    The engine may be raised up to :func:`full_load_limit` and cut to ``1 - max_cut_fraction``
+    The engine may be raised up to :func:`bondshift.scenarios.full_load_limit` and cut to ``1 - max_cut_fraction``
     of the input torque; the actuator torques follow from :class:`~controllers.shift_control.ModelInversion`
     of the derived gearbox modes.
     """
-    return OutputTorquePath(plan, trajectory or MIMO_TRAJECTORY, max_engine_torque=full_load_limit(scenario, plan),
+    return OutputTorquePath(plan, trajectory or MIMO_TRAJECTORY, max_engine_torque=full_load_limit(scenario),
                             max_cut_fraction=settings.max_cut_fraction, hold_margin=settings.hold_margin,
                             speed_time=float(duration), inversion=_model_inversion(scenario.params))
 
@@ -296,7 +285,7 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
     bounds = {f"cap_{e}": (0.0, DEFAULT_CLUTCHES[e].max_dynamic_torque) for e in DEFAULT_CLUTCHES
               if f"cap_{e}" in res.signals}
     # the engine may be cut by at most c_max of its torque, and raised up to its full-load torque
-    boost = full_load_limit(run.scenario, plan_for(run.scenario)) - run.scenario.engine_torque
+    boost = full_load_limit(run.scenario) - run.scenario.engine_torque
     bounds["tau_int"] = (-boost * (1 + 1e-9), MAX_CUT_FRACTION * run.scenario.engine_torque)
     m = compute_metrics(res, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
                         clutch_elements=tuple(run.metrics["clutch_energy_by_element_J"]), bounds=bounds).as_dict()

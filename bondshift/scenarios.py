@@ -46,11 +46,15 @@ __all__ = [
     "build_plant",
     "coast_torque",
     "controller_limits",
+    "full_load_limit",
+    "gear_capacities",
     "pid_for_plan",
     "ramp_controller",
     "ramp_for_plan",
     "run_shift",
     "shift_actuator_parameters",
+    "steady_state",
+    "tidy_signals",
 ]
 
 GEARBOX_PREFIX = "gearbox."
@@ -204,12 +208,13 @@ class ShiftScenario:
 
 @cache
 def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAULT_POWERTRAIN,
-                friction_scale: float = 1.0) -> HybridPlant:
+                friction_scale: float = 1.0, atol: float = 1e-9) -> HybridPlant:
     """The hybrid powertrain plant with one friction law for every shift element (built once per arguments).
 
     ``friction_scale`` multiplies every gearbox element's friction torque and static
     capacity at a given commanded capacity (the friction coefficient over the nominal one);
-    the lock-up clutch keeps its own.
+    the lock-up clutch keeps its own.  ``atol`` is the integrator's absolute tolerance per
+    step on states [rad/s, rad] and energy accumulators [J] (relative tolerance 1e-9).
     """
     graph = powertrain(params)
     specs = {}
@@ -224,7 +229,7 @@ def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAUL
             spec = FrictionSpec(spec.torque * friction_scale, spec.slip, spec.capacity,
                                 spec.static_ratio * friction_scale)
         specs[el.name] = spec
-    return HybridPlant(graph, specs, {}, EXTERNAL_INPUTS)
+    return HybridPlant(graph, specs, {}, EXTERNAL_INPUTS, atol=atol)
 
 
 def shift_actuator_parameters(scenario: ShiftScenario) -> ActuatorParameters:
@@ -250,15 +255,39 @@ def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str
         Speeds [rad/s] / effort of the compliance [N m] by element, and the pedal [-] giving
         ``engine_torque`` at the engine speed (:attr:`ShiftScenario.pedal`).
     """
-    locked = _locked_elements(scenario.from_gear)
-    mode = plant.mode(locked)
-    p = scenario.params
-    w_e = rpm(scenario.engine_speed_rpm)
-    ratio = gear_numbers(scenario.from_gear, p)[0]
-    v = w_e / (ratio * p.final_drive_ratio) * p.wheel_radius
     pedal = scenario.pedal
-    u = np.array([pedal, 0.0, scenario.grade])
-    cap = np.array([_initial_capacity(e, locked, scenario) for e in plant.elements])
+    storage = steady_state(plant, scenario.from_gear, scenario.engine_speed_rpm, pedal, scenario.grade,
+                           scenario.params)
+    return storage, pedal
+
+
+def gear_capacities(plant: HybridPlant, gear: str) -> dict[str, float]:
+    """Capacity of every element holding ``gear`` [N m]: its locked elements at their pack maximum, LU closed."""
+    locked = _locked_elements(gear)
+    return {e: (LOCKUP_CAPACITY if e == LOCKUP else _pack(e).max_dynamic_torque if e in locked else 0.0)
+            for e in plant.elements}
+
+
+def steady_state(plant: HybridPlant, gear: str, engine_speed_rpm: float, pedal: float, grade: float = 0.0,
+                 params: PowertrainParameters = DEFAULT_POWERTRAIN) -> dict[str, float]:
+    """Storage values in ``gear`` (lock-up closed) at an engine speed [rpm], pedal [-] and grade [rad].
+
+    The engine speed and the vehicle speed follow from the derived gear ratio; the half-shaft
+    twist is the one at which the twist rate does not accelerate (no shuffle at t = 0).
+
+    Returns
+    -------
+    dict
+        Speed [rad/s] of every inertia and effort [N m] of the compliance, by element.
+    """
+    locked = _locked_elements(gear)
+    mode = plant.mode(locked)
+    w_e = rpm(engine_speed_rpm)
+    ratio = gear_numbers(gear, params)[0]
+    v = w_e / (ratio * params.final_drive_ratio) * params.wheel_radius
+    u = np.array([pedal, 0.0, grade])
+    capacities = gear_capacities(plant, gear)
+    cap = np.array([capacities[e] for e in plant.elements])
     sigma = np.ones(len(plant.elements))
     names = [plant.graph.elements[n] for n in mode.state_elements]
     twist_index = next(i for i, el in enumerate(names) if el.kind == "C")
@@ -279,7 +308,7 @@ def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str
     x = np.zeros(mode.n_x)
     for i, n in enumerate(mode.state_elements):
         x[i] = w_e if n == "engine" else (v if n == "vehicle" else theta)
-    return mode.flows_of(x, u, cap, sigma), pedal
+    return mode.flows_of(x, u, cap, sigma)
 
 
 def _initial_capacity(element: str, locked: frozenset[str], scenario: ShiftScenario) -> float:
@@ -481,21 +510,60 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
 def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[float, float]]:
     """Limits the controller must respect [N m].
 
-    Each clutch capacity within 0 .. its pack's maximum.  The torque intervention (a cut,
-    ``tau_int`` >= 0) within 0 .. the engine torque in a power-on shift; in a power-off shift
-    it must be 0: the engine is at its drag with the fuel cut off, so it cannot be cut
-    further, and the thesis' shift logic raises it in no shift type (the intervention is
-    the power-on upshift's cut).
+    Each clutch capacity within 0 .. its pack's maximum.  The torque intervention
+    ``tau_int`` (a cut when positive) within 0 .. the engine torque in a power-on shift, and
+    down to minus the engine's reserve up to its full-load torque (the MIMO MPC raises the
+    engine in the handover of a power-on upshift); in a power-off shift it must be 0: the
+    engine is at its drag with the fuel cut off, so it cannot be cut further, and the
+    thesis' shift logic raises it in no shift type.
     """
     out = {f"cap_{e.removeprefix(GEARBOX_PREFIX)}": (0.0, _pack(e).max_dynamic_torque * (1 + 1e-9))
            for e in plant.elements if e != LOCKUP}
-    out["tau_int"] = (0.0, max(scenario.engine_torque, 0.0))
+    reserve = max(0.0, full_load_limit(scenario) - scenario.engine_torque) if scenario.engine_torque > 0 else 0.0
+    out["tau_int"] = (-reserve * (1 + 1e-9), max(scenario.engine_torque, 0.0))
     return out
 
 
-def _tidy(raw: SimulationOutput, scenario: ShiftScenario, controller, name: str, plant: HybridPlant) -> Results:
-    s = raw.signals
+def full_load_limit(scenario: ShiftScenario) -> float:
+    """The smallest full-load engine torque over the shift's engine speeds [N m] (how far the engine can be raised).
+
+    From the engine speed before the shift (and 5 % above, for a flare) down to the new gear's
+    synchronous speed (the full-load curve is linear between its breakpoints, held outside).
+    """
     p = scenario.params
+    old, _ = gear_numbers(scenario.from_gear, p)
+    new, _ = gear_numbers(scenario.to_gear, p)
+    lo, hi = sorted((scenario.engine_speed_rpm * new / old, 1.05 * scenario.engine_speed_rpm))
+    speeds = np.linspace(lo, hi, 64)
+    return float(np.min(np.interp(speeds, p.full_load_speeds_rpm, p.full_load_torques)))
+
+
+def _tidy(raw: SimulationOutput, scenario: ShiftScenario, controller, name: str, plant: HybridPlant) -> Results:
+    signals, units = tidy_signals(raw, plant, scenario.params)
+    phases = []
+    log = getattr(controller, "log", None)
+    if log is not None:
+        phases = [(n, a, b) for n, a, b in log.intervals(raw.time[-1]) if n != "DONE"]
+    switches = [dict(time=m.time, element=m.element.removeprefix(GEARBOX_PREFIX), old=m.old, new=m.new,
+                     reason=m.reason) for m in raw.mode_switches]
+    return Results(
+        time=raw.time, signals=signals, units=units, mode_switches=switches, phases=phases,
+        metadata={"scenario": f"{scenario.from_gear}->{scenario.to_gear}", "controller": name,
+                  "energy_J": raw.energy, "friction": scenario.friction},
+    )
+
+
+def tidy_signals(raw: SimulationOutput, plant: HybridPlant,
+                 params: PowertrainParameters = DEFAULT_POWERTRAIN) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """The named signals of a run and their units.
+
+    ``w_engine_rpm``, ``w_turbine_rpm`` [rpm], ``v_kmh`` [km/h], ``a_vehicle`` [m/s^2],
+    ``tau_engine`` (after the intervention), ``tau_shaft``, ``tau_int`` [N m], ``pedal`` [-],
+    ``locked_count`` [-] and per element ``tau_<e>`` [N m], ``w_<e>`` (slip) [rad/s],
+    ``cap_<e>`` [N m], ``P_heat_<e>`` [W].
+    """
+    s = raw.signals
+    p = params
     to_rpm = 60 / (2 * np.pi)
     signals = {
         "w_engine_rpm": s["f(engine)"] * to_rpm,
@@ -517,14 +585,4 @@ def _tidy(raw: SimulationOutput, scenario: ShiftScenario, controller, name: str,
         signals[f"cap_{short}"] = s[f"cap({e})"]
         signals[f"P_heat_{short}"] = s[f"e({e})"] * s[f"f({e})"]
         units.update({f"tau_{short}": "N m", f"w_{short}": "rad/s", f"cap_{short}": "N m", f"P_heat_{short}": "W"})
-    phases = []
-    log = getattr(controller, "log", None)
-    if log is not None:
-        phases = [(n, a, b) for n, a, b in log.intervals(raw.time[-1]) if n != "DONE"]
-    switches = [dict(time=m.time, element=m.element.removeprefix(GEARBOX_PREFIX), old=m.old, new=m.new,
-                     reason=m.reason) for m in raw.mode_switches]
-    return Results(
-        time=raw.time, signals=signals, units=units, mode_switches=switches, phases=phases,
-        metadata={"scenario": f"{scenario.from_gear}->{scenario.to_gear}", "controller": name,
-                  "energy_J": raw.energy, "friction": scenario.friction},
-    )
+    return signals, units

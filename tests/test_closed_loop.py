@@ -72,6 +72,7 @@ def test_the_shift_completes(runs, kind):
 def test_no_constraint_violations(runs, kind):
     m = runs[kind]
     assert m["constraint_violations"] == 0 and m["flare_samples"] == 0
+    assert m["_run"].metrics["constraint_violations"] == 0  # run_shift's own count (its bounds)
     r = m["_run"].results
     # cut by at most 80 % of the driver's 250 N m; raised (MIMO only) at most to the full load, 350 N m
     boost = 100.0 if kind == "MIMO MPC" else 0.0
