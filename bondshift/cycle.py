@@ -1,0 +1,844 @@
+"""Experiment 4, second half: a drive cycle -- a pedal profile driven through the whole powertrain.
+
+One long simulation of the full powertrain (:func:`bondshift.scenarios.build_plant`: engine
+with drag, lock-up clutch **closed throughout**, 7-speed gearbox, half shafts, vehicle, road
+load) under a :class:`CycleSupervisor`:
+
+* the **driver** is a :class:`PedalProfile` (pedal [0..1] and road grade [rad] over time):
+  built-in named profiles (:data:`PROFILES`, :func:`profile`) or a CSV file
+  (:func:`load_profile_csv`);
+* the **shift strategy** is :class:`controllers.strategy.ShiftSchedule` (default
+  :func:`~controllers.strategy.default_schedule`): every sample, ``select_gear`` on the pedal
+  and the measured vehicle speed (as gearbox output speed) gives the wanted gear, with the
+  schedule's hysteresis;
+* a shift starts when the wanted gear differs from the engaged one, at least
+  ``min_gear_time`` after the previous shift ended, and only while the pedal is steady
+  (it moved less than ``pedal_tolerance`` over the last ``pedal_steady_time``): a TCU does
+  not start a shift in the middle of a tip-in or tip-out, whose power flow it cannot plan;
+* the shift is planned at its start from the **measured** engine torque and vehicle speed
+  (:func:`controllers.strategy.plan_shift`: the type POUS/PODS/PFUS/PFDS follows from the
+  sign of the torque and the direction) and run by a shift controller for that plan
+  (``"pid"``: :func:`bondshift.scenarios.pid_for_plan`, ``"ramp"``:
+  :func:`bondshift.scenarios.ramp_for_plan`) until its phase sequence is done (a pedal
+  change during a shift is not
+  re-planned: during a shift the engine keeps the pedal of the shift's start, and the
+  driver's pedal is blended in over ``pedal_blend_time`` after it);
+* between shifts the gear is held: its elements at their pack maximum, the others open.
+
+The run starts **rolling** (not from rest: with the lock-up clutch closed throughout the
+engine cannot launch the car, and a launch through the open converter is not part of this
+experiment): in ``start_gear`` at ``start_engine_speed_rpm`` in quasi-static balance.
+
+Public API (used by the ``bondshift cycle`` command and the notebook)::
+
+    from bondshift.cycle import run_cycle, load_profile_csv, profile
+    result = run_cycle("thesis", controller="pid")      # or a PedalProfile, or a CSV path
+    result.results          # simulator.results.Results: pedal, gear, v_kmh, ... with every shift's phases
+    result.shifts           # one dict per shift (see ShiftRecord.row)
+    print(result.table())   # the per-shift metrics table
+    fig = bondshift.plots.cycle_overview(result.results)
+
+Every error is a :class:`CycleError` (a ``ValueError``) naming the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import time
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controllers.phases import Phase
+from controllers.strategy import ShiftSchedule, default_schedule, output_speed_from_vehicle, plan_shift
+from gearbox_models.shift_table import FORWARD_GEARS, shift_elements_of_shift
+from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameters, rpm
+from simulator import Command, HybridSimulator, Measurement, SimulationOutput
+from simulator.hybrid import IdealActuator
+from simulator.metrics import compute_metrics
+from simulator.results import Results
+
+from .scenarios import (
+    GEARBOX_PREFIX,
+    LOCKUP,
+    LOCKUP_CAPACITY,
+    _locked_elements,
+    _pack,
+    build_plant,
+    energy_report,
+    gear_capacities,
+    gear_numbers,
+    pid_for_plan,
+    ramp_for_plan,
+    steady_state,
+    tidy_signals,
+)
+
+__all__ = [
+    "CONTROLLER_KINDS",
+    "PROFILES",
+    "CycleError",
+    "CycleResult",
+    "CycleSettings",
+    "CycleSupervisor",
+    "PedalProfile",
+    "ProfileError",
+    "ShiftRecord",
+    "format_shift_table",
+    "get_profile",
+    "load_profile_csv",
+    "main",
+    "profile",
+    "run_cycle",
+]
+
+CONTROLLER_KINDS = ("pid", "ramp")
+"""Shift controllers a cycle can use."""
+
+CYCLE_ATOL = 1e-6
+"""Absolute tolerance of the cycle's plant integrator per step [rad/s, rad, J].
+
+The shift scenarios use 1e-9.  Over a cycle the energy accumulators of the inertias swing
+through zero while the engine's reaches 1e6 J; with 1e-9 J the step-error estimate rejects
+every step count when the engine speed crosses a corner of the full-load curve (1500 rpm)
+at full acceleration, and the run stops.  1e-6 still closes the cycle's energy balance to
+about 1e-10 of the engine work."""
+
+
+class CycleError(ValueError):
+    """A drive cycle that cannot be set up (bad setting, unknown controller, ...); the message names it."""
+
+
+class ProfileError(CycleError):
+    """A pedal profile that is invalid (bad file, column, value or time axis); the message names it."""
+
+
+# ================================================================================ profiles
+@dataclass(frozen=True)
+class PedalProfile:
+    """The driver: pedal and road grade over time, linear between breakpoints, held after the last.
+
+    Attributes
+    ----------
+    name
+        Label (the built-in name or the file name).
+    time
+        Breakpoints [s], starting at 0, strictly increasing, at least two.
+    pedal
+        Pedal at each breakpoint [-], in [0, 1].
+    grade
+        Road grade at each breakpoint [rad], uphill positive, within +-0.3 (about 30 %);
+        default level road.
+
+    Raises
+    ------
+    ProfileError
+        For lengths that differ, a time axis that does not start at 0 or does not increase,
+        a pedal outside [0, 1], a grade outside +-0.3 rad or a non-finite value.
+    """
+
+    name: str
+    time: tuple[float, ...]
+    pedal: tuple[float, ...]
+    grade: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        t = _floats(self.time, "time_s", self.name)
+        p = _floats(self.pedal, "pedal", self.name)
+        g = tuple(0.0 for _ in t) if self.grade is None else _floats(self.grade, "grade_rad", self.name)
+        if not (len(t) == len(p) == len(g)) or len(t) < 2:
+            raise ProfileError(f"profile {self.name!r}: time_s, pedal and grade_rad need the same length (at least "
+                               f"2), found {len(t)}, {len(p)}, {len(g)}")
+        if t[0] != 0.0 or any(b <= a for a, b in itertools.pairwise(t)):
+            raise ProfileError(f"profile {self.name!r}: time_s must start at 0 and increase strictly, found "
+                               f"{t[:4]}{' ...' if len(t) > 4 else ''}")
+        bad = [x for x in p if not 0.0 <= x <= 1.0]
+        if bad:
+            raise ProfileError(f"profile {self.name!r}: pedal must be in [0, 1], found {bad[0]}")
+        bad = [x for x in g if abs(x) > 0.3]
+        if bad:
+            raise ProfileError(f"profile {self.name!r}: grade_rad must be within +-0.3 rad, found {bad[0]}")
+        object.__setattr__(self, "time", t)
+        object.__setattr__(self, "pedal", p)
+        object.__setattr__(self, "grade", g)
+
+    @property
+    def duration(self) -> float:
+        """The last breakpoint [s]."""
+        return self.time[-1]
+
+    def pedal_at(self, t: float) -> float:
+        """Pedal [-] at time ``t`` [s]."""
+        return float(np.interp(t, self.time, self.pedal))
+
+    def grade_at(self, t: float) -> float:
+        """Grade [rad] at time ``t`` [s]."""
+        return float(np.interp(t, self.time, self.grade))
+
+
+def _floats(values, column: str, name: str) -> tuple[float, ...]:
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+            raise ProfileError(f"profile {name!r}: {column} values must be finite numbers, found {v!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+_THESIS = (
+    # time [s], pedal [-], grade [rad]: rolling in 1st at 1500 rpm (12 km/h), a light pedal
+    (0.0, 0.15, 0.0),
+    (0.5, 0.15, 0.0),
+    (1.0, 0.45, 0.0),  # tip-in: power-on upshifts 1->2, 2->3
+    (7.0, 0.45, 0.0),
+    (7.5, 0.0, 0.0),  # release: a power-off upshift; coasting, the road rises (a brake's worth of
+    (9.0, 0.0, 0.10),  # deceleration): power-off downshifts
+    (16.0, 0.0, 0.10),
+    (16.5, 0.60, 0.10),  # tip-in up the hill: a power-on (kick-)downshift, then an upshift
+    (23.0, 0.60, 0.10),
+)
+_SHORT = (
+    # rolling in 3rd at 1400 rpm (31 km/h) up a 10 % hill with the pedal released: a power-off
+    # downshift 3->2; a tip-in: a power-on downshift 2->1, then a power-on upshift 1->2
+    (0.0, 0.0, 0.10),
+    (3.5, 0.0, 0.10),
+    (4.0, 0.70, 0.10),
+    (8.0, 0.70, 0.10),
+)
+
+PROFILES: Mapping[str, tuple[PedalProfile, dict]] = {
+    "thesis": (PedalProfile("thesis", *zip(*_THESIS, strict=True)),
+               {"start_gear": "1", "start_engine_speed_rpm": 1500.0}),
+    "short": (PedalProfile("short", *zip(*_SHORT, strict=True)),
+              {"start_gear": "3", "start_engine_speed_rpm": 1400.0}),
+}
+"""Built-in profiles: name -> (profile, the start it is meant for: ``CycleSettings`` fields).
+
+``"thesis"`` (23 s): as the thesis' test, a tip-in to a high pedal (0.45), held: power-on
+upshifts; released: coasting (on a 10 % rise from 7.5 s, which stands in for the brake the
+model does not have): a power-off upshift and power-off downshifts; a tip-in up the hill:
+a power-on downshift (kick-down), then a power-on upshift.  Starts rolling in 1st.
+``"short"`` (8 s, for tests): coasting up the hill in 3rd, then a tip-in.
+"""
+
+
+def profile(name: str) -> PedalProfile:
+    """The built-in profile ``name`` (see :data:`PROFILES`).
+
+    Raises
+    ------
+    ProfileError
+        For an unknown name (the message lists the built-in ones).
+    """
+    if name not in PROFILES:
+        raise ProfileError(f"unknown profile {name!r}; built-in profiles are {sorted(PROFILES)} (or give a CSV "
+                           "file with columns time_s,pedal[,grade_rad])")
+    return PROFILES[name][0]
+
+
+def load_profile_csv(path: str | Path) -> PedalProfile:
+    """A profile from a CSV file with a header and the columns ``time_s,pedal[,grade_rad]``.
+
+    ``time_s`` [s] starts at 0 and increases strictly; ``pedal`` [-] in [0, 1]; the optional
+    ``grade_rad`` [rad] within +-0.3 (level road without it).  Other columns are not allowed
+    (a typo must not be ignored).  Blank lines are skipped.
+
+    Raises
+    ------
+    ProfileError
+        For a missing file, a missing or unknown column, a value that is not a number (with
+        its line number) or an invalid profile (see :class:`PedalProfile`).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ProfileError(f"profile file {str(path)!r} does not exist")
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            raise ProfileError(f"profile file {path.name!r} is empty; expected the header time_s,pedal[,grade_rad]")
+        header = [h.strip() for h in header]
+        allowed = ["time_s", "pedal", "grade_rad"]
+        unknown = [h for h in header if h not in allowed]
+        missing = [h for h in allowed[:2] if h not in header]
+        if unknown or missing or len(set(header)) != len(header):
+            raise ProfileError(f"profile file {path.name!r}: columns must be time_s,pedal[,grade_rad], found "
+                               f"{','.join(header)}" + (f" (unknown: {unknown})" if unknown else "")
+                               + (f" (missing: {missing})" if missing else ""))
+        columns: dict[str, list[float]] = {h: [] for h in header}
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != len(header):
+                raise ProfileError(f"profile file {path.name!r}, line {lineno}: {len(row)} values for "
+                                   f"{len(header)} columns")
+            for h, cell in zip(header, row, strict=True):
+                try:
+                    columns[h].append(float(cell))
+                except ValueError:
+                    raise ProfileError(f"profile file {path.name!r}, line {lineno}: {h} {cell.strip()!r} is not a "
+                                       "number") from None
+    return PedalProfile(path.name, tuple(columns["time_s"]), tuple(columns["pedal"]),
+                        tuple(columns["grade_rad"]) if "grade_rad" in columns else None)
+
+
+def get_profile(spec: str | Path | PedalProfile) -> PedalProfile:
+    """A :class:`PedalProfile` from itself, a built-in name, or a path to a ``.csv`` file."""
+    if isinstance(spec, PedalProfile):
+        return spec
+    if isinstance(spec, Path) or str(spec).lower().endswith(".csv"):
+        return load_profile_csv(spec)
+    if isinstance(spec, str):
+        return profile(spec)
+    raise ProfileError(f"a profile is a PedalProfile, a built-in name or a CSV path, found {type(spec).__name__}")
+
+
+# ================================================================================ settings
+@dataclass(frozen=True)
+class CycleSettings:
+    """How a cycle starts and when it may shift.
+
+    Attributes
+    ----------
+    start_gear
+        Forward gear at t = 0.
+    start_engine_speed_rpm
+        Engine speed at t = 0 [rpm] (the vehicle speed follows from the gear), 1000-6000.
+    dt
+        Controller sample time [s] (must divide the profile's duration).
+    min_gear_time
+        Shortest time in a gear, from the start or the end of the previous shift [s].
+    pedal_steady_time, pedal_tolerance
+        A shift may start only when the pedal moved less than ``pedal_tolerance`` [-] over
+        the last ``pedal_steady_time`` [s].
+    max_shift_time
+        A shift still running after this long [s] is ended (counted as not completed).
+    pedal_blend_time
+        During a shift the engine gets the pedal of the shift's start (the TCU holds the
+        driver's demand: the shift was planned for it); after the shift the driver's pedal
+        is blended in linearly over this time [s].
+    hydraulic
+        Hydraulic actuators on every gearbox clutch (else ideal ones).
+    friction
+        Friction law of the clutches (:func:`bondshift.scenarios.build_plant`).
+    """
+
+    start_gear: str = "2"
+    start_engine_speed_rpm: float = 2000.0
+    dt: float = 0.01
+    min_gear_time: float = 1.0
+    pedal_steady_time: float = 0.3
+    pedal_tolerance: float = 0.02
+    max_shift_time: float = 8.0
+    pedal_blend_time: float = 0.3
+    hydraulic: bool = True
+    friction: str = "coulomb"
+
+    def __post_init__(self):
+        if self.start_gear not in FORWARD_GEARS:
+            raise CycleError(f"start_gear must be a forward gear {list(FORWARD_GEARS)}, found {self.start_gear!r}")
+        if not (_number(self.start_engine_speed_rpm) and 1000.0 <= self.start_engine_speed_rpm <= 6000.0):
+            raise CycleError(f"start_engine_speed_rpm must be in 1000..6000 rpm, found {self.start_engine_speed_rpm!r}")
+        for name in ("dt", "min_gear_time", "pedal_steady_time", "pedal_tolerance", "max_shift_time",
+                     "pedal_blend_time"):
+            v = getattr(self, name)
+            if not (_number(v) and v > 0):
+                raise CycleError(f"{name} must be a positive number, found {v!r}")
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# ================================================================================ supervisor
+@dataclass
+class ShiftRecord:
+    """One shift of a cycle.
+
+    Attributes
+    ----------
+    index
+        Order in the cycle (from 1).
+    from_gear, to_gear, shift_type
+        The shift and its type (planned at its start).
+    start, end
+        Times [s]: when the shift controller took over and when its sequence was done
+        (or it was ended).
+    pedal, engine_torque, engine_speed_rpm, vehicle_speed_kmh
+        At the start: pedal [-], measured engine torque [N m], engine speed [rpm], vehicle
+        speed [km/h].
+    controller
+        The shift controller (its ``log`` gives the phases).
+    completed
+        Oncoming element locked and offgoing released :data:`SETTLE_TIME` after the shift
+        ended (or at the next shift's start, or the end of the run, if earlier), and every
+        phase run.
+    timeouts
+        Phases the controller ended on their timeout.
+    metrics
+        :func:`simulator.metrics.compute_metrics` over the shift's window (filled by :func:`run_cycle`).
+    """
+
+    index: int
+    from_gear: str
+    to_gear: str
+    shift_type: str
+    start: float
+    pedal: float
+    engine_torque: float
+    engine_speed_rpm: float
+    vehicle_speed_kmh: float
+    controller: object = field(repr=False)
+    end: float | None = None
+    completed: bool = False
+    timeouts: int = 0
+    metrics: dict = field(default_factory=dict, repr=False)
+
+    def phases(self, t_end: float) -> list[tuple[str, float, float]]:
+        """``(phase, start, end)`` of the shift (DONE left out)."""
+        end = self.end if self.end is not None else t_end
+        return [(n, a, min(b, end)) for n, a, b in self.controller.log.intervals(end) if n != "DONE"]
+
+    def row(self) -> dict:
+        """The shift as a table row: identity, start conditions, the metrics and completion.
+
+        Keys: ``index``, ``shift`` ("3->4"), ``type``, ``start_s``, ``end_s``, ``pedal``,
+        ``engine_torque``, ``engine_speed_rpm``, ``vehicle_speed_kmh``, ``speed_phase_s``,
+        ``torque_phase_s``, ``peak_jerk_mps3``, ``rms_jerk_mps3``, ``clutch_energy_J``,
+        ``output_torque_dip_pct``, ``completed``, ``timeouts``.
+        """
+        m = self.metrics
+        return {"index": self.index, "shift": f"{self.from_gear}->{self.to_gear}", "type": self.shift_type,
+                "start_s": self.start, "end_s": self.end, "pedal": self.pedal, "engine_torque": self.engine_torque,
+                "engine_speed_rpm": self.engine_speed_rpm, "vehicle_speed_kmh": self.vehicle_speed_kmh,
+                **{k: m.get(k, math.nan) for k in _SHIFT_METRICS}, "completed": self.completed,
+                "timeouts": self.timeouts}
+
+
+_SHIFT_METRICS = ("speed_phase_s", "torque_phase_s", "peak_jerk_mps3", "rms_jerk_mps3", "clutch_energy_J",
+                  "output_torque_dip_pct")
+
+
+class CycleSupervisor:
+    """The transmission controller of a drive cycle: a callable ``supervisor(meas) -> Command``.
+
+    See the module docstring for what it does each sample.
+
+    Parameters
+    ----------
+    profile
+        The driver.
+    controller
+        ``"pid"`` or ``"ramp"``.
+    settings
+        Start and shift conditions.
+    schedule
+        Shift schedule (default :func:`controllers.strategy.default_schedule`).
+    params
+        Powertrain parameters (ratios, inertias, driveline).
+    elements
+        The plant's switched elements (capacity commands are given for all of them).
+
+    Attributes
+    ----------
+    gear
+        The engaged (or, during a shift, the old) gear.
+    records
+        Every :class:`ShiftRecord`, in order.
+    gear_trace
+        ``(time, gear)`` of every call.
+    refused
+        ``(time, from, to, reason)`` of shifts the schedule wanted but no controller could
+        be built for (e.g. a power-on downshift at zero torque).
+    """
+
+    def __init__(self, profile: PedalProfile, controller: str, settings: CycleSettings,
+                 schedule: ShiftSchedule | None = None, params: PowertrainParameters = DEFAULT_POWERTRAIN,
+                 elements: Sequence[str] = ()):
+        if controller not in CONTROLLER_KINDS:
+            raise CycleError(f"unknown shift controller {controller!r}; controllers are {list(CONTROLLER_KINDS)}")
+        self.profile, self.kind, self.s = profile, controller, settings
+        self.schedule = schedule or default_schedule(params.gearbox)
+        self.params = params
+        self.elements = tuple(elements)
+        self.gear = settings.start_gear
+        self.records: list[ShiftRecord] = []
+        self.gear_trace: list[tuple[float, str]] = []
+        self.refused: list[tuple[float, str, str, str]] = []
+        self._active: ShiftRecord | None = None
+        self._free_from = settings.min_gear_time
+        self._pedals: deque[tuple[float, float]] = deque()
+
+    # --- each sample ----------------------------------------------------------------------------
+    def __call__(self, meas: Measurement) -> Command:
+        """One sample: the active shift controller's command, or the held gear's."""
+        t = float(meas.time)
+        pedal, grade = self.profile.pedal_at(t), self.profile.grade_at(t)
+        self._remember(t, pedal)
+        if self._active is None and t >= self._free_from - 1e-9 and self._pedal_steady(t):
+            wanted = self.schedule.select_gear(self.gear, pedal, self._output_speed(meas))
+            if wanted != self.gear:
+                self._start(t, wanted, pedal, grade, meas)
+        if self._active is not None:
+            held = self._active.pedal
+            cmd = self._active.controller(meas)
+            if self._finished(t):
+                self._end(t, meas)
+            self.gear_trace.append((t, self.gear))
+            return Command({**cmd.inputs, "pedal": held, "grade": grade}, cmd.capacity)
+        self.gear_trace.append((t, self.gear))
+        return self.hold(self._engine_pedal(t, pedal), grade)
+
+    def _engine_pedal(self, t: float, pedal: float) -> float:
+        """The pedal the engine gets outside a shift: the driver's, blended in after a shift."""
+        if not self.records or self.records[-1].end is None:
+            return pedal
+        r = (t - self.records[-1].end) / self.s.pedal_blend_time
+        return pedal if r >= 1.0 else self.records[-1].pedal + max(r, 0.0) * (pedal - self.records[-1].pedal)
+
+    def hold(self, pedal: float, grade: float) -> Command:
+        """Hold the engaged gear: its elements at their maximum, the others open, no intervention."""
+        locked = _locked_elements(self.gear)
+        cap = {e: (_pack(e).max_dynamic_torque if e in locked and e != LOCKUP else 0.0) for e in self.elements}
+        cap[LOCKUP] = LOCKUP_CAPACITY
+        return Command({"pedal": pedal, "tau_int": 0.0, "grade": grade}, cap)
+
+    def finish(self, t_end: float, locked: frozenset[str]) -> None:
+        """End a shift still running when the cycle ends (called by :func:`run_cycle`)."""
+        if self._active is not None:
+            self._close(t_end, locked)
+
+    # --- helpers --------------------------------------------------------------------------------
+    def _remember(self, t: float, pedal: float) -> None:
+        self._pedals.append((t, pedal))
+        while self._pedals and self._pedals[0][0] < t - self.s.pedal_steady_time - 1e-9:
+            self._pedals.popleft()
+
+    def _pedal_steady(self, t: float) -> bool:
+        if t < self.s.pedal_steady_time - 1e-9:
+            return False
+        values = [p for _, p in self._pedals]
+        return max(values) - min(values) < self.s.pedal_tolerance
+
+    def _output_speed(self, meas: Measurement) -> float:
+        p = self.params
+        return output_speed_from_vehicle(float(meas.signals["f(vehicle)"]), p.final_drive_ratio, p.wheel_radius)
+
+    def _start(self, t: float, to_gear: str, pedal: float, grade: float, meas: Measurement) -> None:
+        torque = float(meas.signals["e(engine_torque)"])
+        v = float(meas.signals["f(vehicle)"])
+        try:
+            plan = self._plan(to_gear, torque, v, grade)
+            inputs = {"pedal": pedal, "grade": grade}
+            if self.kind == "pid":
+                from controllers.pid import PIDShiftSettings
+
+                ctl = pid_for_plan(plan, inputs=inputs, dt=self.s.dt, settings=PIDShiftSettings(t_start=t))
+            else:
+                from controllers.ramps import RampSettings
+
+                ctl = ramp_for_plan(plan, inputs=inputs, settings=RampSettings(t_start=t))
+        except ValueError as exc:
+            if not self.refused or self.refused[-1][1:3] != (self.gear, to_gear):
+                self.refused.append((t, self.gear, to_gear, str(exc)))
+            return
+        self._active = ShiftRecord(len(self.records) + 1, self.gear, to_gear, plan.shift_type.value, t, pedal,
+                                   torque, float(meas.signals["f(engine)"]) / rpm(1.0), 3.6 * v, ctl)
+        self.records.append(self._active)
+
+    def _plan(self, to_gear: str, torque: float, v: float, grade: float):
+        p = self.params
+        w_out = output_speed_from_vehicle(v, p.final_drive_ratio, p.wheel_radius)
+        ratio_new = gear_numbers(to_gear, p)[0]
+        return plan_shift(self.gear, to_gear, torque, w_out, params=p.gearbox,
+                          external_input_inertia=p.engine_pump_inertia + p.turbine_inertia,
+                          output_acceleration=expected_output_acceleration(torque, ratio_new, v, grade, p))
+
+    def _finished(self, t: float) -> bool:
+        ctl = self._active.controller
+        done = ctl.machine.done if hasattr(ctl, "machine") else ctl.phase is Phase.DONE
+        return done or t - self._active.start > self.s.max_shift_time
+
+    def _end(self, t: float, meas: Measurement) -> None:
+        self._close(t, meas.locked)
+        self._free_from = t + self.s.min_gear_time
+
+    def _close(self, t: float, locked: frozenset[str]) -> None:
+        rec = self._active
+        rec.end = t
+        ctl = rec.controller
+        rec.timeouts = int(ctl.machine.timeouts if hasattr(ctl, "machine") else ctl.timeouts)
+        rec.completed = _completed(rec, locked)
+        self.gear = rec.to_gear
+        self._active = None
+
+
+def expected_output_acceleration(torque: float, ratio: float, v: float, grade: float,
+                                 params: PowertrainParameters = DEFAULT_POWERTRAIN) -> float:
+    """Gearbox output-shaft acceleration [rad/s^2] expected in a gear of ``ratio`` at engine torque ``torque`` [N m].
+
+    The static drive force against the road load at vehicle speed ``v`` [m/s] and ``grade``
+    [rad], over the vehicle's mass and the wheels' inertia (as
+    :func:`bondshift.experiments.output_acceleration` for a scenario).
+    """
+    p = params
+    drive = torque * ratio * p.final_drive_ratio / p.wheel_radius
+    road = (p.vehicle_mass * p.gravity * (p.rolling_resistance * math.tanh(v / p.rolling_speed_epsilon)
+                                          + math.sin(grade)) + 0.5 * p.air_density * p.drag_area * v * abs(v))
+    a = (drive - road) / (p.vehicle_mass + p.wheel_inertia / p.wheel_radius**2)
+    return a * p.final_drive_ratio / p.wheel_radius
+
+
+# ================================================================================ the run
+@dataclass(frozen=True)
+class CycleResult:
+    """A simulated drive cycle.
+
+    Attributes
+    ----------
+    profile
+        The driver's profile.
+    controller
+        The shift controller kind.
+    settings
+        The start and shift conditions.
+    results
+        Time series (:class:`simulator.results.Results`): the signals of
+        :func:`bondshift.scenarios.tidy_signals` (``w_engine_rpm``, ``v_kmh``,
+        ``a_vehicle``, ``tau_engine``, ``tau_shaft``, ``pedal``, ``tau_int``, per clutch
+        ``tau_/w_/cap_/P_heat_<e>``; ``pedal`` is the engine's, held during a shift) plus
+        ``driver_pedal`` [-] (the profile's), ``gear`` [-] (the engaged gear, the old one
+        until a shift ends) and ``grade`` [rad]; the phases of every shift; every mode switch;
+        metadata ``scenario`` ("cycle <profile>"), ``controller``, ``shifts`` (their rows).
+        Ready for :func:`bondshift.plots.cycle_overview`.
+    shifts
+        :meth:`ShiftRecord.row` of every shift, in order.
+    records
+        The :class:`ShiftRecord` objects (with the controllers).
+    refused
+        ``(time, from, to, reason)`` of shifts the schedule wanted but no controller could run.
+    energy
+        :func:`bondshift.scenarios.energy_report` of the whole cycle [J].
+    raw
+        The simulator's output.
+    wall_time_s
+        Wall time of the simulation alone [s].
+    """
+
+    profile: PedalProfile
+    controller: str
+    settings: CycleSettings
+    results: Results
+    shifts: list[dict]
+    records: list[ShiftRecord]
+    refused: list[tuple[float, str, str, str]]
+    energy: dict
+    raw: SimulationOutput = field(repr=False)
+    wall_time_s: float = 0.0
+
+    def table(self, *, markdown: bool = False) -> str:
+        """The per-shift metrics table (:func:`format_shift_table`)."""
+        return format_shift_table(self.shifts, markdown=markdown)
+
+
+def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "pid", *,
+              settings: CycleSettings | None = None, schedule: ShiftSchedule | None = None,
+              params: PowertrainParameters = DEFAULT_POWERTRAIN, duration: float | None = None) -> CycleResult:
+    """Simulate a drive cycle: ``profile`` driven through the full powertrain, shifts by ``controller``.
+
+    Parameters
+    ----------
+    profile
+        A :class:`PedalProfile`, a built-in name (:data:`PROFILES`) or a CSV path
+        (:func:`load_profile_csv`).
+    controller
+        ``"pid"`` (:class:`controllers.pid.PIDShiftController`) or ``"ramp"``
+        (:class:`controllers.ramps.RampShiftController`), for every shift type.
+    settings
+        Start and shift conditions; default the built-in profile's start
+        (:data:`PROFILES`), else :class:`CycleSettings`.
+    schedule
+        Shift schedule (default :func:`controllers.strategy.default_schedule`).
+    params
+        Powertrain parameters.
+    duration
+        Simulated time [s]; default the profile's.
+
+    Returns
+    -------
+    CycleResult
+
+    Raises
+    ------
+    CycleError
+        For an unknown controller, a bad setting, a profile the pedal cannot start
+        (its torque at t = 0), or a ``dt`` that does not divide the duration.
+    ProfileError
+        For a bad profile.
+    """
+    prof = get_profile(profile)
+    if settings is None:
+        start = PROFILES[prof.name][1] if isinstance(profile, str) and prof.name in PROFILES else {}
+        settings = CycleSettings(**start)
+    if not isinstance(settings, CycleSettings):
+        raise CycleError(f"settings must be CycleSettings, found {type(settings).__name__}")
+    duration = prof.duration if duration is None else float(duration)
+    n = duration / settings.dt
+    if not (duration > 0 and abs(n - round(n)) < 1e-9):
+        raise CycleError(f"duration {duration} s must be positive and a whole number of dt = {settings.dt} s")
+    plant = build_plant(settings.friction, params, 1.0, CYCLE_ATOL)
+    supervisor = CycleSupervisor(prof, controller, settings, schedule, params, plant.elements)
+    p0, g0 = prof.pedal_at(0.0), prof.grade_at(0.0)
+    storage = steady_state(plant, settings.start_gear, settings.start_engine_speed_rpm, p0, g0, params)
+    capacity = gear_capacities(plant, settings.start_gear)
+    actuators = {e: _actuator(e, capacity[e], settings.hydraulic) for e in plant.elements}
+    sim = HybridSimulator(plant, dt=settings.dt, actuators=actuators)
+    t0 = time.perf_counter()
+    try:
+        raw = sim.run(duration, storage, _locked_elements(settings.start_gear), supervisor,
+                      initial_capacity=capacity, initial_inputs={"pedal": p0, "grade": g0})
+    except RuntimeError as exc:
+        t, _ = supervisor.gear_trace[-1] if supervisor.gear_trace else (0.0, "")
+        shift = supervisor.records[-1] if supervisor.records and supervisor.records[-1].end is None else None
+        where = f"during the {shift.from_gear}->{shift.to_gear} {shift.shift_type}" if shift else \
+            f"holding gear {supervisor.gear}"
+        raise CycleError(f"the plant integration failed at t = {t:.2f} s {where}: {exc}") from exc
+    wall = time.perf_counter() - t0
+    t_end = float(raw.time[-1])
+    supervisor.finish(t_end, _locked_at(raw, settings.start_gear, t_end))
+    results = _cycle_results(raw, plant, supervisor, prof, controller, params)
+    for k, rec in enumerate(supervisor.records):
+        rec.metrics = _shift_metrics(results, rec, plant)
+        nxt = supervisor.records[k + 1].start if k + 1 < len(supervisor.records) else t_end
+        rec.completed = _completed(rec, _locked_at(raw, settings.start_gear, min(rec.end + SETTLE_TIME, nxt, t_end)))
+    shifts = [rec.row() for rec in supervisor.records]
+    results = Results(results.time, results.signals, units=results.units, mode_switches=results.mode_switches,
+                      phases=results.phases, metadata={**results.metadata, "shifts": _jsonable_rows(shifts)})
+    return CycleResult(prof, controller, settings, results, shifts, supervisor.records, supervisor.refused,
+                       energy_report(raw, plant), raw, wall)
+
+
+def _actuator(element: str, capacity: float, hydraulic: bool):
+    if hydraulic and element != LOCKUP:
+        from gearbox_models.actuator import HydraulicActuator
+
+        act = HydraulicActuator(clutch=_pack(element))
+        act.reset(capacity)
+        return act
+    return IdealActuator(capacity)
+
+
+SETTLE_TIME = 0.5
+"""A shift counts as completed when its elements are right within this long after its end [s]."""
+
+
+def _locked_at(raw: SimulationOutput, start_gear: str, t: float) -> frozenset[str]:
+    """The locked elements at time ``t`` [s]: the start gear's plus the recorded switches up to ``t``."""
+    locked = set(_locked_elements(start_gear))
+    for sw in raw.mode_switches:
+        if sw.time > t:
+            break
+        if sw.new == "locked":
+            locked.add(sw.element)
+        elif sw.old == "locked":
+            locked.discard(sw.element)
+    return frozenset(locked)
+
+
+def _completed(rec: ShiftRecord, locked: frozenset[str]) -> bool:
+    """Oncoming locked, offgoing released (in ``locked``) and every phase of the sequence run."""
+    off, on, _ = shift_elements_of_shift(rec.from_gear, rec.to_gear)
+    names = {n for n, _, _ in rec.phases(rec.end)}
+    return (GEARBOX_PREFIX + on in locked and GEARBOX_PREFIX + off not in locked
+            and {"PREP", "TORQUE", "SPEED", "REINST"} <= names)
+
+
+def _cycle_results(raw: SimulationOutput, plant, supervisor: CycleSupervisor, prof: PedalProfile, controller: str,
+                   params: PowertrainParameters) -> Results:
+    signals, units = tidy_signals(raw, plant, params)
+    gears = [int(g) for _, g in supervisor.gear_trace]
+    gears.append(int(supervisor.gear))  # the simulator's final sample after the last call
+    signals["gear"] = np.array(gears[: raw.time.size], dtype=float)
+    signals["grade"] = raw.signals["grade"]
+    signals["driver_pedal"] = np.interp(raw.time, prof.time, prof.pedal)
+    units.update(gear="-", grade="rad", driver_pedal="-")
+    t_end = float(raw.time[-1])
+    phases = [ph for rec in supervisor.records for ph in rec.phases(t_end)]
+    switches = [dict(time=m.time, element=m.element.removeprefix(GEARBOX_PREFIX), old=m.old, new=m.new,
+                     reason=m.reason) for m in raw.mode_switches]
+    return Results(time=raw.time, signals=signals, units=units, mode_switches=switches, phases=phases,
+                   metadata={"scenario": f"cycle {prof.name}", "controller": controller})
+
+
+def _shift_metrics(results: Results, rec: ShiftRecord, plant) -> dict:
+    """Metrics of one shift: the results from 0.3 s before it to 0.3 s after it, with its phases only."""
+    end = rec.end if rec.end is not None else float(results.time[-1])
+    part = results.slice(rec.start - 0.3, end + 0.3)
+    part = Results(part.time, part.signals, units=part.units, mode_switches=part.mode_switches,
+                   phases=rec.phases(end), metadata=part.metadata)
+    clutches = tuple(e.removeprefix(GEARBOX_PREFIX) for e in plant.elements if e != LOCKUP)
+    return compute_metrics(part, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
+                           clutch_elements=clutches).as_dict()
+
+
+def _jsonable_rows(rows: Sequence[Mapping]) -> list[dict]:
+    out = []
+    for r in rows:
+        out.append({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()})
+    return out
+
+
+def format_shift_table(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
+    """Per-shift rows (:meth:`ShiftRecord.row`) as a plain or Markdown table."""
+    head = ["#", "shift", "type", "t [s]", "pedal", "T_e [N m]", "n [rpm]", "v [km/h]", "speed [s]", "torque [s]",
+            "jerk pk", "jerk rms", "E_cl [J]", "dip %", "done", "timeouts"]
+    body = [[str(r["index"]), r["shift"], r["type"], f"{r['start_s']:.2f}", f"{r['pedal']:.2f}",
+             f"{r['engine_torque']:.1f}", f"{r['engine_speed_rpm']:.0f}", f"{r['vehicle_speed_kmh']:.1f}",
+             _num(r["speed_phase_s"]), _num(r["torque_phase_s"]), _num(r["peak_jerk_mps3"]), _num(r["rms_jerk_mps3"]),
+             _num(r["clutch_energy_J"], 0), _num(r["output_torque_dip_pct"], 1), "yes" if r["completed"] else "no",
+             str(r["timeouts"])] for r in rows]
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+        return "\n".join(lines + ["| " + " | ".join(b) + " |" for b in body])
+    widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)]
+    lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
+    return "\n".join(lines + ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body])
+
+
+def _num(x, digits: int = 2) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bondshift.cycle [PROFILE] [--controller pid|ramp] [--markdown]``: run a cycle, print its shifts."""
+    import argparse
+    import datetime
+
+    from .experiments import machine_note
+
+    ap = argparse.ArgumentParser(prog="python -m bondshift.cycle", description=main.__doc__)
+    ap.add_argument("profile", nargs="?", default="thesis", help="built-in name or CSV file (time_s,pedal[,grade_rad])")
+    ap.add_argument("--controller", default="pid", choices=CONTROLLER_KINDS)
+    ap.add_argument("--markdown", action="store_true")
+    args = ap.parse_args(argv)
+    print(f"{datetime.date.today().isoformat()}, {machine_note()}")
+    t0 = time.perf_counter()
+    res = run_cycle(args.profile, args.controller)
+    total = time.perf_counter() - t0
+    print(res.table(markdown=args.markdown))
+    for t, a, b, why in res.refused:
+        print(f"refused at {t:.2f} s: {a}->{b}: {why}")
+    e = res.energy
+    print(f"{len(res.shifts)} shifts, {sum(r['completed'] for r in res.shifts)} completed; simulated "
+          f"{res.results.time[-1]:.1f} s in {res.wall_time_s:.1f} s ({total:.1f} s with set-up); energy residual "
+          f"{e['residual_J']:.2e} J of {e['engine_work_J']:.0f} J engine work")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
