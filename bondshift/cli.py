@@ -84,16 +84,57 @@ def simulate(
     scenario: Annotated[str | None, _SCENARIO] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[bool, _JSON] = False,
+    calibration: Annotated[
+        str | None,
+        typer.Option("--calibration", help="Calibration file of a sweep (.toml or .json): the controller takes the "
+                     "settings calibrated for this shift (over the scenario file's)."),
+    ] = None,
 ) -> None:
     """Simulate one power-on upshift with one controller and write its diagram and metrics.
 
     Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``,
-    ``bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json``
+    ``bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json``,
+    ``bondshift simulate -c pid --calibration calibration.toml`` (written by ``bondshift sweep``)
     """
     from .shift_command import run_shift_command
 
-    run_shift_command(ctx, [controller], controller_param="controller", scenario_path=scenario, out=out,
-                      as_json=as_json, single=True)
+    if calibration is None:
+        run_shift_command(ctx, [controller], controller_param="controller", scenario_path=scenario, out=out,
+                          as_json=as_json, single=True)
+        return
+    # run_shift_command takes its settings from the scenario file only: the same steps, with the
+    # calibrated settings of the shift laid over the file's (bondshift.calibration).
+    import json
+    from pathlib import Path
+
+    from .calibration import load_calibration, settings_for
+    from .compare import compare as run_compare
+    from .progress import controller_progress
+    from .scenario_file import ScenarioFile, load_scenario_file
+    from .shift_command import given_on_command_line, scenario_overrides
+
+    cal = load_calibration(calibration)
+    file = load_scenario_file(scenario) if scenario is not None else None
+    given = given_on_command_line(ctx)
+    the_scenario = (file or ScenarioFile(path=None)).shift_scenario(
+        scenario_overrides(ctx.params, given, file is not None))
+    names = [controller] if "controller" in given or file is None or not file.controllers else list(file.controllers)
+    if len(names) != 1:
+        raise ValueError(f"simulate runs one controller and the scenario file names {len(names)} "
+                         f"({', '.join(names)}); choose one with -c NAME")
+    chosen = settings_for(cal, the_scenario, names[0])  # CalibrationError where the file does not cover it
+    settings = {n: dict(v) for n, v in (file.settings if file is not None else {}).items()}
+    settings[names[0]] = {**settings.get(names[0], {}), **chosen.values}
+    label = f"{file.name}, " if file is not None and file.name else ""
+    with controller_progress(1, enabled=False if as_json else None) as progress:
+        result = run_compare(the_scenario, names, out, progress=progress, settings=settings,
+                             label=f"{label}calibration {Path(calibration).name}")
+    if as_json:
+        typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
+        return
+    typer.echo(f"calibration {calibration}: {the_scenario.from_gear}->{the_scenario.to_gear} {chosen.describe()}")
+    typer.echo(result.table())
+    typer.echo(f"wrote {len(result.files)} files to {out}/")
 
 
 @app.command()

@@ -4,19 +4,24 @@ A sweep is declared in a TOML or YAML file (:func:`load_spec`; no code is evalua
 the file) and expanded into runs (:meth:`SweepSpec.runs`), each with a deterministic id (a
 hash of its inputs).  :func:`run_sweep` simulates them serially or on Dask (a
 ``distributed.LocalCluster`` with one single-threaded worker process per core by default,
-or an existing cluster by its scheduler address) and streams one Parquet file per finished
-batch into a dataset folder, written atomically (temporary file + rename): an interrupted
-sweep loses nothing already finished, and ``resume=True`` skips the ids already there.
+or an existing cluster by its scheduler address) and streams the finished runs into a
+Parquet dataset folder, one part at most every :data:`FLUSH_INTERVAL` seconds (and at the
+end, on Ctrl-C or an error), each written atomically (temporary file + rename): an
+interrupted sweep loses nothing already finished, and ``resume=True`` skips the ids
+already there.  The folder keeps the spec and its fingerprint (:func:`spec_fingerprint`):
+a resume with a different spec is refused, naming what changed.
 
+On Dask the runs go out in tasks of several runs, sized as the sweep goes (guided
+self-scheduling, :func:`_chunk_size`), at most two tasks per worker thread in flight.
 Workers build the plant (derived modes, compiled C functions) once per process, through
 the per-process cache of :func:`bondshift.scenarios.build_plant`; :func:`warm_up` does it
 on every worker before the timed runs.  A run that raises is recorded with
 ``status = "error"`` and its message; the sweep goes on.
 
 Analysis: :func:`load_results`, :func:`pareto_front` / :func:`plot_pareto` (jerk vs clutch
-energy vs shift time by default), :func:`write_calibration` (best controller settings per
-shift type by a weighted, normalised objective) and :func:`load_calibration`, whose
-:meth:`Calibration.controller` makes the calibrated controller for a scenario.
+energy vs shift time by default) and :func:`write_calibration` (best controller settings per
+shift type by a weighted, normalised objective), read back by
+:func:`bondshift.calibration.load_calibration`.
 
 Spec (TOML)::
 
@@ -38,6 +43,9 @@ Spec (TOML)::
     t_speed = [0.3, 0.5]
     [parameters.pid]                            # PIDGains kp, ki, kd and PIDShiftSettings fields
     kp = { low = 10, high = 60, log = true, n = 2 }
+
+Settings exist for ``ramp``, ``pid`` (the closed-loop PID of ``bondshift simulate -c pid``)
+and ``pid_multi`` (:data:`bondshift.calibration.CONTROLLER_PARAMETERS`).
 """
 
 from __future__ import annotations
@@ -51,25 +59,40 @@ import time
 import tomllib
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .calibration import (
+    CONTROLLER_PARAMETERS,
+    Calibration,
+    CalibrationError,
+    ControllerSettings,
+    ShiftCalibration,
+    build_controller,
+    load_calibration,
+    save_calibration,
+    setting_type,
+)
+
 if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
     "CONTROLLER_PARAMETERS",
+    "DASK_CONFIG",
     "DEFAULT_OBJECTIVES",
     "METRICS",
     "SCENARIO_PARAMETERS",
     "Calibration",
+    "CalibrationError",
     "SweepError",
     "SweepSpec",
     "SweepSummary",
+    "best_settings",
     "build_controller",
     "load_calibration",
     "load_results",
@@ -79,6 +102,7 @@ __all__ = [
     "run_batch",
     "run_one",
     "run_sweep",
+    "spec_fingerprint",
     "warm_up",
     "write_calibration",
 ]
@@ -110,19 +134,6 @@ SCENARIO_DEFAULTS: dict[str, Any] = {
 """Values of the scenario fields a spec leaves out (the :class:`ShiftScenario` defaults)."""
 
 
-def _controller_parameters() -> dict[str, tuple[str, ...]]:
-    from controllers.pid import PIDShiftSettings
-    from controllers.ramps import RampSettings
-
-    return {
-        "ramp": tuple(f.name for f in fields(RampSettings)),
-        "pid": ("kp", "ki", "kd", *(f.name for f in fields(PIDShiftSettings))),
-    }
-
-
-CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = _controller_parameters()
-"""Controller name -> settings a spec may set as ``<controller>.<name>`` (all numbers)."""
-
 METRICS: tuple[str, ...] = (
     "torque_phase_s", "speed_phase_s", "shift_time_s", "peak_jerk_mps3", "rms_jerk_mps3", "vdv_mps175",
     "clutch_energy_J", "clutch_energy_by_element_J", "output_torque_dip_pct", "constraint_violations",
@@ -137,7 +148,7 @@ DEFAULT_OBJECTIVES = ("peak_jerk_mps3", "clutch_energy_J", "shift_time_s")
 TOP_KEYS = ("name", "design", "samples", "seed", "metrics", "objectives", "weights", "parameters", "batch_size")
 RANGE_KEYS = ("low", "high", "n", "log")
 DESIGNS = ("grid", "lhs")
-INPUT_COLUMNS = ("run_id", "status", "error", "wall_time_s", "sim_time_s", "worker")
+INPUT_COLUMNS = ("run_id", "status", "error", "wall_time_s", "cpu_time_s", "sim_time_s", "worker")
 """Bookkeeping columns of every result row (besides the inputs and the metrics)."""
 
 
@@ -324,7 +335,8 @@ def _axes(params: Any, design: str, where: str) -> list[Axis]:
             if "." in name and ns in CONTROLLER_PARAMETERS:
                 raise SweepError(f"{where}: unknown key {name!r}; allowed for {ns}: "
                                  f"{_allowed(CONTROLLER_PARAMETERS[ns])}")
-            raise SweepError(f"{where}: unknown key {name!r}; allowed: {_allowed(allowed)}")
+            raise SweepError(f"{where}: unknown key {name!r}; allowed: {_allowed([*SCENARIO_PARAMETERS, 'controller'])}"
+                             f", and tables of controller settings {_allowed(CONTROLLER_PARAMETERS)}")
         axes.append(_axis(name, value, design, f"{where}.{name}"))
     return axes
 
@@ -332,6 +344,9 @@ def _axes(params: Any, design: str, where: str) -> list[Axis]:
 def _kind(name: str) -> type:
     if name == "controller":
         return str
+    if "." in name:  # a controller setting: float, int or bool (bondshift.compare.CONTROLLER_SETTINGS)
+        controller, setting = name.split(".", 1)
+        return setting_type(controller, setting)
     return SCENARIO_PARAMETERS.get(name, float)
 
 
@@ -341,6 +356,10 @@ def _check_value(name: str, v, where: str):
         if not _is_number(v):
             raise SweepError(f"{where}: expected a number, found {v!r}")
         return float(v)
+    if kind is int:
+        if not _is_int(v):
+            raise SweepError(f"{where}: expected an integer, found {v!r}")
+        return v
     if kind is bool:
         if not isinstance(v, bool):
             raise SweepError(f"{where}: expected true or false, found {v!r}")
@@ -444,7 +463,7 @@ def resolve_inputs(point: Mapping[str, Any]) -> dict[str, Any]:
     inputs["controller"] = controller
     for k in sorted(point):
         if "." in k and k.split(".")[0] == controller:
-            inputs[k] = float(point[k])
+            inputs[k] = point[k]  # checked and typed by _check_value (float, int or bool)
     inputs["run_id"] = run_id(inputs)
     return inputs
 
@@ -458,42 +477,6 @@ def run_id(inputs: Mapping[str, Any]) -> str:
 def _settings(inputs: Mapping[str, Any]) -> dict[str, float]:
     c = inputs["controller"]
     return {k.split(".", 1)[1]: v for k, v in inputs.items() if "." in k and k.split(".")[0] == c}
-
-
-def build_controller(name: str, scenario, pedal: float, settings: Mapping[str, float] | None = None):
-    """The controller ``name`` for ``scenario`` with ``settings`` (:data:`CONTROLLER_PARAMETERS` of it) applied."""
-    from .compare import make_controller
-
-    settings = dict(settings or {})
-    if not settings:
-        return make_controller(name, scenario, pedal)
-    allowed = CONTROLLER_PARAMETERS.get(name)
-    if allowed is None:
-        raise SweepError(f"controller {name!r} takes no settings here; settings exist for "
-                         f"{_allowed(CONTROLLER_PARAMETERS)}")
-    for k in settings:
-        if k not in allowed:
-            raise SweepError(f"unknown {name} setting {k!r}; allowed: {_allowed(allowed)}")
-    if name == "ramp":
-        from controllers.ramps import RampSettings
-
-        from .scenarios import ramp_controller
-
-        return ramp_controller(scenario, pedal, RampSettings(**settings))
-    return _pid_controller(scenario, pedal, settings)
-
-
-def _pid_controller(scenario, pedal: float, settings: Mapping[str, float]):
-    """:func:`bondshift.compare.pid_controller` with gains and settings replaced."""
-    from dataclasses import replace
-
-    from controllers.pid import DEFAULT_GAINS, PIDShiftSettings
-
-    from .compare import pid_controller
-
-    gains = replace(DEFAULT_GAINS, **{k: v for k, v in settings.items() if k in ("kp", "ki", "kd")})
-    shift_settings = PIDShiftSettings(**{k: v for k, v in settings.items() if k not in ("kp", "ki", "kd")})
-    return pid_controller(scenario, pedal, gains=gains, settings=shift_settings)
 
 
 def _scenario(inputs: Mapping[str, Any]):
@@ -524,7 +507,7 @@ def run_one(inputs: Mapping[str, Any], metrics: Sequence[str] = DEFAULT_METRICS)
 
     row: dict[str, Any] = dict(inputs)
     row.setdefault("run_id", run_id(inputs))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     try:
         scenario = _scenario(inputs)
         plant = build_plant(scenario.friction, scenario.params)
@@ -545,6 +528,7 @@ def run_one(inputs: Mapping[str, Any], metrics: Sequence[str] = DEFAULT_METRICS)
                 row[m] = math.nan
         row.update(status="error", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}", sim_time_s=math.nan)
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.thread_time() - c0  # below the wall time when other processes share the cores
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
 
@@ -554,27 +538,75 @@ def run_batch(batch: Sequence[Mapping[str, Any]], metrics: Sequence[str] = DEFAU
     return [run_one(inputs, metrics) for inputs in batch]
 
 
+def _warm_key(inputs: Mapping[str, Any]) -> tuple:
+    return inputs["friction"], inputs["from_gear"], inputs["to_gear"], inputs["controller"]
+
+
 def warm_up(runs: Sequence[Mapping[str, Any]]) -> int:
     """Build (derive, compile, load) what ``runs`` need in this process; returns the process id.
 
-    One short run per distinct (friction, shift, controller) so that the modes a shift
-    visits are compiled and cached before anything is timed.
+    One run per distinct (friction, shift, controller) so that the modes a shift visits are
+    compiled and cached before anything is timed.
     """
     seen = set()
     for inputs in runs:
-        key = (inputs["friction"], inputs["from_gear"], inputs["to_gear"], inputs["controller"])
-        if key not in seen:
-            seen.add(key)
+        if _warm_key(inputs) not in seen:
+            seen.add(_warm_key(inputs))
             run_one(inputs, ())
     return os.getpid()
 
 
+def _warm_set(runs: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """One run per warm-up key (what :func:`warm_up` needs, without sending the whole design)."""
+    out: dict[tuple, Mapping[str, Any]] = {}
+    for inputs in runs:
+        out.setdefault(_warm_key(inputs), inputs)
+    return list(out.values())
+
+
 # ----------------------------------------------------------------------------- the store
 PART_GLOB = "part-*.parquet"
+SPEC_FILE = "sweep.json"
+FINGERPRINT_FILE = "fingerprint.json"
+
+
+def spec_fingerprint(spec: SweepSpec, runs: Sequence[Mapping[str, Any]] | None = None) -> str:
+    """A hash of everything in ``spec`` that decides its runs, columns or analysis (not its name or batch size).
+
+    The canonical spec (:meth:`SweepSpec.as_dict` with sorted keys) and the sorted ids of
+    its runs (so that a change that alters the design, e.g. the order of the ranges of a
+    Latin hypercube, is seen even where the spec's text would compare equal).
+    """
+    body = {k: v for k, v in spec.as_dict().items() if k != "name"}
+    ids = sorted(r["run_id"] for r in (spec.runs() if runs is None else runs))
+    text = json.dumps({"spec": body, "runs": ids}, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _short(v: Any) -> str:
+    text = "unset" if v is None else json.dumps(v, sort_keys=True, default=str)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _spec_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """What differs between two :meth:`SweepSpec.as_dict` (its name aside), for the error of a resume."""
+    changes = []
+    for k in sorted((set(old) | set(new)) - {"name", "parameters"}):
+        if old.get(k) != new.get(k):
+            changes.append(f"{k} {_short(old.get(k))} -> {_short(new.get(k))}")
+    po, pn = old.get("parameters", {}) or {}, new.get("parameters", {}) or {}
+    for k in sorted(set(po) | set(pn)):
+        if po.get(k) != pn.get(k):
+            changes.append(f"parameters.{k} {_short(po.get(k))} -> {_short(pn.get(k))}")
+    return changes
 
 
 class ResultStore:
-    """A Parquet dataset folder: one file per finished batch, written atomically; ``sweep.json`` beside them."""
+    """A Parquet dataset folder: one file per flush of finished runs, written atomically.
+
+    Beside the parts: ``sweep.json`` (the spec, loadable by :func:`load_spec`) and
+    ``fingerprint.json`` (:func:`spec_fingerprint` of it), which a resumed sweep must match.
+    """
 
     def __init__(self, directory: str | os.PathLike):
         self.dir = Path(directory)
@@ -593,16 +625,87 @@ class ResultStore:
         return ids
 
     def write(self, rows: Sequence[Mapping[str, Any]]) -> Path:
-        """Append ``rows`` as a new part (temporary file, then an atomic rename)."""
-        import pandas as pd
+        """Append ``rows`` as a new part (temporary file, then an atomic rename).
+
+        Columns are the union of the rows' keys in the order first seen (a failed run has no
+        per-element columns); a value a row lacks is null.
+        """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
 
         self.dir.mkdir(parents=True, exist_ok=True)
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        table = pa.table({k: [r.get(k) for r in rows] for k in keys})
         name = f"part-{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
         tmp = self.dir / f".{name}.tmp"
-        df = pd.DataFrame(list(rows))
-        df.to_parquet(tmp, index=False)
+        pq.write_table(table, tmp)
         os.replace(tmp, self.dir / name)
         return self.dir / name
+
+    def _write_json(self, name: str, data: Mapping[str, Any]) -> None:
+        tmp = self.dir / f".{name}.tmp"
+        tmp.write_text(json.dumps(data, indent=2))
+        os.replace(tmp, self.dir / name)
+
+    def clear(self) -> int:
+        """Delete the results of a previous sweep (parts, half-written parts, spec, fingerprint); how many files."""
+        files = [*self.parts(), *self.dir.glob(".part-*.tmp"), self.dir / SPEC_FILE, self.dir / FINGERPRINT_FILE]
+        n = 0
+        for f in files:
+            if f.is_file():
+                f.unlink()
+                n += 1
+        return n
+
+    def stored_fingerprint(self) -> tuple[str | None, dict[str, Any] | None]:
+        """The fingerprint and the spec of the sweep that wrote this folder (None where unknown)."""
+        meta = self.dir / SPEC_FILE
+        old = json.loads(meta.read_text()) if meta.is_file() else None
+        fp_file = self.dir / FINGERPRINT_FILE
+        if fp_file.is_file():
+            return json.loads(fp_file.read_text()).get("fingerprint"), old
+        if old is None:
+            return None, None
+        try:  # a folder written before fingerprints: the fingerprint of its sweep.json
+            return spec_fingerprint(SweepSpec.from_dict(old, where=SPEC_FILE)), old
+        except SweepError:
+            return None, old
+
+    def prepare(self, spec: SweepSpec, runs: Sequence[Mapping[str, Any]], resume: bool, overwrite: bool) -> None:
+        """Check that the folder may take ``spec``'s results, then write its spec and fingerprint.
+
+        Raises
+        ------
+        SweepError
+            When the folder holds results and neither ``resume`` nor ``overwrite`` is given,
+            or ``resume`` is given and they were written by a different spec (the change is
+            named).
+        """
+        import pyarrow.parquet  # noqa: F401  (imported here, not in the first timed write)
+
+        fingerprint = spec_fingerprint(spec, runs)
+        parts = self.parts()
+        if parts and overwrite:
+            self.clear()
+            parts = []
+        where = repr(str(self.dir))
+        if parts and not resume:
+            raise SweepError(f"{where} already holds sweep results ({len(parts)} files); pass --resume to continue "
+                             "it, --overwrite to replace them, or choose another folder")
+        if parts:
+            stored, old = self.stored_fingerprint()
+            if stored is None:
+                raise SweepError(f"{where} holds sweep results without a readable {SPEC_FILE}: cannot check they "
+                                 "come from this spec; choose another folder (-o) or pass --overwrite to replace them")
+            if stored != fingerprint:
+                changes = _spec_changes(old or {}, spec.as_dict()) or ["the runs of the design"]
+                raise SweepError(f"{where} holds results of a different spec (changed: {'; '.join(changes)}); "
+                                 "--resume needs the spec the sweep started with: choose another folder (-o), "
+                                 "or pass --overwrite (without --resume) to replace them")
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self._write_json(SPEC_FILE, spec.as_dict())
+        self._write_json(FINGERPRINT_FILE, {"fingerprint": fingerprint, "runs": len(runs)})
 
 
 def load_results(directory: str | os.PathLike) -> pd.DataFrame:
@@ -617,13 +720,39 @@ def load_results(directory: str | os.PathLike) -> pd.DataFrame:
     if not frames:
         return pd.DataFrame(columns=["run_id", "status"])
     df = pd.concat(frames, ignore_index=True).drop_duplicates("run_id", keep="last").reset_index(drop=True)
-    for c in df.columns:  # a part whose column was all None reads back as NaN: one missing value, None
-        if df[c].dtype == object:
+    for c in df.columns:  # text columns as objects, missing as None, however the runs were split into parts
+        if df[c].dtype == object or isinstance(df[c].dtype, pd.StringDtype):
             df[c] = df[c].astype(object).where(df[c].notna(), None)
     return df
 
 
 # ----------------------------------------------------------------------------- the sweep
+DASK_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+"""Dask settings of the ``LocalCluster`` (and client) that :func:`run_sweep` starts itself.
+
+Measured on 2 cores: with Dask's defaults an idle LocalCluster of 2 workers used ~17 % of
+one core (statistical profiler sampling every 10 ms, 20 ms event-loop ticks and 100 ms
+memory polls in each worker, nanny and the client), and while simulating the workers'
+other threads and the nannies took ~20 % of the machine besides the runs; these settings
+bring the idle cost to ~2 %.  For an external cluster set the same on the workers, e.g.
+``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` (``docs/sweeps.md``).
+"""
+
+FLUSH_INTERVAL = 2.0
+"""Seconds between Parquet writes of finished runs (they are also written at the end and on Ctrl-C)."""
+
+FIRST_CHUNK = 4
+"""Runs per task until the first results give the duration of a run."""
+
+TASK_SECONDS = 1.0
+"""Target duration of a task once runs have been timed (bounds a task's size on long sweeps)."""
+
+
 @dataclass(frozen=True)
 class SweepSummary:
     """What :func:`run_sweep` did."""
@@ -653,13 +782,24 @@ def _batches(runs: Sequence[dict], size: int) -> list[list[dict]]:
     return [list(runs[i:i + size]) for i in range(0, len(runs), size)]
 
 
+def _chunk_size(remaining: int, slots: int, run_time_s: float | None) -> int:
+    """Runs in the next task: guided self-scheduling, a quarter of what each of ``slots`` still has to do.
+
+    Large tasks while much is left (little per-task overhead), single runs at the end (no
+    worker waits for another's long last task); at most :data:`FIRST_CHUNK` runs until a run
+    time is known, then at most :data:`TASK_SECONDS` of work.
+    """
+    cap = FIRST_CHUNK if not run_time_s else max(1, int(TASK_SECONDS / run_time_s))
+    return max(1, min(cap, remaining // (2 * max(1, slots))))
+
+
 def _error_rows(batch: Sequence[Mapping[str, Any]], metrics: Sequence[str], exc: BaseException) -> list[dict]:
     rows = []
     for inputs in batch:
         row = dict(inputs)
         row.update({m: math.nan for m in metrics if m not in ("clutch_energy_by_element_J", "jerk_filter")})
         row.update(status="error", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}",
-                   sim_time_s=math.nan, wall_time_s=math.nan, worker=None)
+                   sim_time_s=math.nan, wall_time_s=math.nan, cpu_time_s=math.nan, worker=None)
         rows.append(row)
     return rows
 
@@ -701,6 +841,51 @@ class _Progress:
             self.bar.stop()
 
 
+class _Sink:
+    """Finished rows on their way to disk: counted on the progress bar at once, written at most every ``interval`` s.
+
+    ``flush(force=True)`` (the end of a sweep, Ctrl-C) writes whatever is pending; the rows
+    leave the buffer before the write, so a write is never repeated.
+    """
+
+    def __init__(self, store: ResultStore, interval: float, bar: _Progress, on_batch):
+        self.store, self.interval, self.bar, self.on_batch = store, interval, bar, on_batch
+        self.rows: list[dict] = []
+        self.ran_ids: list[str] = []
+        self.failed = 0
+        self.last = time.perf_counter()
+        self.run_time = [0.0, 0]  # seconds and count of timed runs
+
+    def add(self, rows: list[dict]) -> None:
+        self.rows.extend(rows)
+        self.bar.update(rows)
+        for r in rows:
+            w = r.get("wall_time_s")
+            if isinstance(w, float) and math.isfinite(w):
+                self.run_time[0] += w
+                self.run_time[1] += 1
+
+    @property
+    def mean_run_time(self) -> float | None:
+        return self.run_time[0] / self.run_time[1] if self.run_time[1] else None
+
+    def flush(self, force: bool = False) -> None:
+        if not self.rows or not (force or time.perf_counter() - self.last >= self.interval):
+            return
+        rows, self.rows = self.rows, []
+        self.last = time.perf_counter()
+        self.store.write(rows)
+        self.ran_ids.extend(r["run_id"] for r in rows)
+        self.failed += sum(r["status"] != "ok" for r in rows)
+        if self.on_batch is not None:
+            self.on_batch(rows)
+
+
+def _slots(client) -> int:
+    """Worker threads of the cluster (at least 1: tasks wait for workers that are still starting)."""
+    return max(1, sum(client.nthreads().values()))
+
+
 def run_sweep(
     spec: SweepSpec | str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -711,10 +896,12 @@ def run_sweep(
     client=None,
     resume: bool = False,
     retry_failed: bool = False,
+    overwrite: bool = False,
     batch_size: int | None = None,
     max_runs: int | None = None,
     progress: bool = False,
     warm: bool = True,
+    flush_interval: float = FLUSH_INTERVAL,
     on_batch: Callable[[list[dict]], None] | None = None,
 ) -> SweepSummary:
     """Run the sweep ``spec`` into the Parquet dataset folder ``out_dir``.
@@ -726,121 +913,135 @@ def run_sweep(
     scheduler, n_workers, client
         Dask: an existing ``distributed.Client``; else ``Client(scheduler)`` for an address
         ``tcp://HOST:PORT``; else a ``LocalCluster`` of ``n_workers`` single-threaded
-        worker processes (default one per core), closed at the end.
+        worker processes (default one per core, with :data:`DASK_CONFIG`), closed at the end.
     resume
         Continue a sweep in ``out_dir``: runs already recorded are skipped.  Without it a
-        folder that already holds results is refused.
+        folder that already holds results is refused; with it, a folder written by a
+        different spec (:func:`spec_fingerprint`) is refused, naming what changed.
     retry_failed
         With ``resume``: run again the runs recorded as errors.
+    overwrite
+        Delete the results already in ``out_dir`` (parts, spec, fingerprint) and start afresh.
     batch_size
-        Runs per task and per Parquet part (default ``spec.batch_size``, else about four
-        tasks per worker and at most 8 runs each).
+        Runs per task, fixed (default ``spec.batch_size``, else sized as the sweep goes:
+        :func:`_chunk_size`).  At most two tasks per worker thread are in flight.
     max_runs
         Stop after this many new runs (a deliberately partial sweep, e.g. to check a spec).
     progress
         Show a progress bar (runs done, failures, runs/s) on stderr.
     warm
         Build the plant and compile its functions in every worker before the timed runs.
+    flush_interval
+        Seconds between Parquet writes of the finished runs (0: a part per finished task).
+        Pending rows are written at the end, on Ctrl-C and on any error, so only a killed
+        client process (``kill -9``, power loss) loses finished runs: at most this long's worth.
     on_batch
-        Called with the rows of every batch once they are on disk.
+        Called with the rows of every Parquet part once it is on disk.
     """
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     if executor not in ("dask", "serial"):
         raise SweepError(f"executor {executor!r} is not known; allowed: dask, serial")
+    if overwrite and resume:
+        raise SweepError("--overwrite replaces the results that --resume would continue: give one of them")
     store = ResultStore(out_dir)
-    existing = store.parts()
-    if existing and not resume:
-        raise SweepError(f"{str(store.dir)!r} already holds sweep results ({len(existing)} files); "
-                         "pass --resume to continue it, or choose another folder")
-    store.dir.mkdir(parents=True, exist_ok=True)
-    meta = store.dir / "sweep.json"
-    if not meta.exists():
-        tmp = store.dir / ".sweep.json.tmp"
-        tmp.write_text(json.dumps(spec.as_dict(), indent=2))
-        os.replace(tmp, meta)
     runs = spec.runs()
+    store.prepare(spec, runs, resume, overwrite)
     done = store.done(include_errors=not retry_failed) if resume else set()
     todo = [r for r in runs if r["run_id"] not in done]
+    skipped = len(runs) - len(todo)
     if max_runs is not None:
         todo = todo[:max(0, max_runs)]
-    skipped = len(runs) - len([r for r in runs if r["run_id"] not in done])
     metrics = tuple(spec.metrics)
-    ran_ids: list[str] = []
-    failed = 0
-    interrupted = False
-
-    def record(rows: list[dict]) -> None:
-        nonlocal failed
-        store.write(rows)
-        ran_ids.extend(r["run_id"] for r in rows)
-        failed += sum(r["status"] != "ok" for r in rows)
-        bar.update(rows)
-        if on_batch is not None:
-            on_batch(rows)
-
     if not todo:
         return SweepSummary(store.dir, len(runs), skipped, 0, 0, 0.0)
+    fixed = batch_size or spec.batch_size
+    bar = _Progress(0, False, spec.name)
+    sink = _Sink(store, flush_interval, bar, on_batch)
+    interrupted = False
 
     if executor == "serial":
-        size = batch_size or spec.batch_size or 4
         if warm:
-            warm_up(todo)
-        bar = _Progress(len(todo), progress, spec.name)
+            warm_up(_warm_set(todo))
+        sink.bar = bar = _Progress(len(todo), progress, spec.name)
         t0 = time.perf_counter()
         try:
-            for batch in _batches(todo, size):
-                record(run_batch(batch, metrics))
+            for batch in _batches(todo, fixed or 1):
+                sink.add(run_batch(batch, metrics))
+                sink.flush()
         except KeyboardInterrupt:
             interrupted = True
             raise
         finally:
-            bar.close()
-        return SweepSummary(store.dir, len(runs), skipped, len(ran_ids), failed, time.perf_counter() - t0,
-                            tuple(ran_ids), interrupted)
+            try:
+                sink.flush(force=True)
+            finally:
+                bar.close()
+        return SweepSummary(store.dir, len(runs), skipped, len(sink.ran_ids), sink.failed, time.perf_counter() - t0,
+                            tuple(sink.ran_ids), interrupted)
 
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     own = client is None
     if own:
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-            client = Client(cluster)
-    futures = []
-    bar = _Progress(0, False, spec.name)
+        with dask.config.set(DASK_CONFIG):
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
+                client = Client(cluster)
+    inflight: dict[str, tuple[Any, list[dict]]] = {}
+    queue = list(reversed(todo))  # popped from the end: the design's order
     try:
-        workers = max(1, len(client.scheduler_info().get("workers", {})))
-        size = batch_size or spec.batch_size or max(1, min(8, math.ceil(len(todo) / (4 * workers))))
         if warm:
-            client.run(warm_up, todo)
-        batches = _batches(todo, size)
-        bar = _Progress(len(todo), progress, spec.name)
-        t0 = time.perf_counter()
-        futures = client.map(run_batch, batches, metrics=metrics, pure=False)
-        by_key = {f.key: b for f, b in zip(futures, batches, strict=True)}
-        for fut in as_completed(futures):
-            try:
-                rows = fut.result()
-            except Exception as exc:  # a lost worker (e.g. killed) fails its batch, not the sweep
-                rows = _error_rows(by_key[fut.key], metrics, exc)
-            record(rows)
+            client.run(warm_up, _warm_set(todo))
+        slots, checked = _slots(client), time.perf_counter()
+        sink.bar = bar = _Progress(len(todo), progress, spec.name)
+        ac = as_completed(with_results=True, raise_errors=False)
+
+        def submit() -> None:
+            while queue and len(inflight) < 2 * slots:
+                size = fixed or _chunk_size(len(queue), slots, sink.mean_run_time)
+                chunk = [queue.pop() for _ in range(min(size, len(queue)))]
+                fut = client.submit(run_batch, chunk, metrics, pure=False)
+                inflight[fut.key] = (fut, chunk)
+                ac.add(fut)
+
+        t0 = sink.last = time.perf_counter()
+        submit()
+        for finished in ac.batches():
+            for fut, result in finished:
+                _, chunk = inflight.pop(fut.key)
+                if fut.status == "finished":
+                    rows = result
+                else:  # a lost worker (killed, out of memory) fails its task's runs, not the sweep
+                    exc = result[1] if isinstance(result, tuple) else result
+                    rows = _error_rows(chunk, metrics, exc if isinstance(exc, BaseException) else RuntimeError(exc))
+                sink.add(rows)
+            if time.perf_counter() - checked > 1.0:  # workers may join or leave an external cluster
+                slots, checked = _slots(client), time.perf_counter()
+            submit()
+            sink.flush(force=not inflight)
         wall = time.perf_counter() - t0
     except KeyboardInterrupt:
         interrupted = True
         raise
     finally:
-        bar.close()
-        if futures:
-            client.cancel(futures)
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    return SweepSummary(store.dir, len(runs), skipped, len(ran_ids), failed, wall, tuple(ran_ids), interrupted)
+        try:
+            sink.flush(force=True)
+        finally:
+            bar.close()
+            if inflight:
+                client.cancel([f for f, _ in inflight.values()])
+            if own:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    return SweepSummary(store.dir, len(runs), skipped, len(sink.ran_ids), sink.failed, wall, tuple(sink.ran_ids),
+                        interrupted)
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -899,36 +1100,6 @@ def plot_pareto(df, path: str | os.PathLike, objectives: Sequence[str] = DEFAULT
     return out
 
 
-@dataclass(frozen=True)
-class ShiftCalibration:
-    """The chosen controller and settings of one shift type."""
-
-    controller: str
-    settings: Mapping[str, float]
-    score: float = math.nan
-    runs: int = 0
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Best controller settings per shift type (``(from_gear, to_gear)`` -> :class:`ShiftCalibration`)."""
-
-    shifts: Mapping[tuple[str, str], ShiftCalibration]
-    objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
-    weights: Mapping[str, float] = field(default_factory=dict)
-    source: str = ""
-
-    def for_shift(self, from_gear: str, to_gear: str) -> ShiftCalibration | None:
-        return self.shifts.get((str(from_gear), str(to_gear)))
-
-    def controller(self, scenario, pedal: float, default: str = "pid"):
-        """The calibrated controller for ``scenario`` (``default`` with its own settings if its shift is absent)."""
-        cal = self.for_shift(scenario.from_gear, scenario.to_gear)
-        if cal is None:
-            return build_controller(default, scenario, pedal)
-        return build_controller(cal.controller, scenario, pedal, cal.settings)
-
-
 def best_settings(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
                   weights: Mapping[str, float] | None = None) -> dict[tuple[str, str], ShiftCalibration]:
     """Per shift type, the controller settings with the lowest mean weighted objective over its operating points.
@@ -936,6 +1107,8 @@ def best_settings(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
     Each objective is divided by its median over the shift's successful runs (so that
     J and m/s^3 can be added) and weighted (default 1).  Operating points where every run
     failed are ignored; settings that failed elsewhere lose to settings that never failed.
+    Every controller tried on a shift keeps its own best settings
+    (:attr:`ShiftCalibration.controllers`); the best of them is the shift's controller.
     """
     import pandas as pd
 
@@ -957,8 +1130,9 @@ def best_settings(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
             scale = med if med and math.isfinite(med) else 1.0
             score += weights[o] * d[o].astype(float) / abs(scale)
         d["_score"] = score.where(ok)
-        best = None
+        bests: dict[str, tuple[tuple[int, float], ControllerSettings]] = {}
         for controller, dc in d.groupby("controller", sort=True):
+            controller = str(controller)
             cols = sorted(c for c in dc.columns if c.startswith(f"{controller}."))
             key = dc[cols].astype(float).round(12).astype(str).agg("|".join, axis=1) if cols else pd.Series(
                 "", index=dc.index)
@@ -968,98 +1142,32 @@ def best_settings(df, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
                 if not math.isfinite(mean):
                     continue
                 cand = (errors, mean)
-                if best is None or cand < best[0]:
-                    settings = {c.split(".", 1)[1]: float(g[c].iloc[0]) for c in cols if pd.notna(g[c].iloc[0])}
-                    best = (cand, ShiftCalibration(str(controller), settings, mean, len(g)))
-        if best is not None:
-            out[shift] = best[1]
+                if controller not in bests or cand < bests[controller][0]:
+                    settings = {c.split(".", 1)[1]: _setting_value(c, g[c].iloc[0]) for c in cols
+                                if pd.notna(g[c].iloc[0])}
+                    bests[controller] = (cand, ControllerSettings(controller, settings, mean, len(g)))
+        if bests:
+            best = min(bests, key=lambda c: bests[c][0])
+            out[shift] = ShiftCalibration(best, {c: e for c, (_, e) in bests.items()})
     return out
+
+
+def _setting_value(column: str, value):
+    """A setting read back from the results (a Parquet column with gaps is float) in its own type."""
+    kind = _kind(column)
+    return bool(value) if kind is bool else round(float(value)) if kind is int else float(value)
 
 
 def write_calibration(df, path: str | os.PathLike, objectives: Sequence[str] = DEFAULT_OBJECTIVES,
                       weights: Mapping[str, float] | None = None, source: str = "") -> Path:
-    """Write :func:`best_settings` of the results ``df`` as a calibration file (``.toml`` or ``.json``)."""
+    """Write :func:`best_settings` of the results ``df`` as a calibration file (``.toml`` or ``.json``).
+
+    Read it back with :func:`bondshift.calibration.load_calibration`.
+    """
+    if Path(path).suffix.lower() not in (".toml", ".json"):
+        raise SweepError(f"{Path(path).name}: a calibration file is .toml or .json")
     shifts = best_settings(df, objectives, weights)
     if not shifts:
         raise SweepError("no successful runs to calibrate from")
-    data = {
-        "version": 1,
-        "source": source,
-        "objectives": list(objectives),
-        "weights": {o: float((weights or {}).get(o, 1.0)) for o in objectives},
-        "shifts": {f"{a}-{b}": {"controller": c.controller, "score": c.score, "runs": c.runs,
-                                "settings": dict(c.settings)} for (a, b), c in shifts.items()},
-    }
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix.lower() == ".json":
-        text = json.dumps(data, indent=2)
-    elif out.suffix.lower() == ".toml":
-        text = _toml(data)
-    else:
-        raise SweepError(f"{out.name}: a calibration file is .toml or .json")
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
-    return out
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
-def _toml(data: Mapping[str, Any]) -> str:
-    lines = ["# bondshift calibration: best controller settings per shift type (bondshift sweep)"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
-    lines += ["", "[weights]", *(f"{k} = {_toml_value(v)}" for k, v in data["weights"].items())]
-    for name, s in data["shifts"].items():
-        lines += ["", f"[shifts.{json.dumps(name)}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in s.items() if k != "settings"]
-        lines.append(f"[shifts.{json.dumps(name)}.settings]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in s["settings"].items()]
-    return "\n".join(lines) + "\n"
-
-
-def load_calibration(path: str | os.PathLike) -> Calibration:
-    """Read a calibration file written by :func:`write_calibration` (validated: controller and setting names)."""
-    p = Path(path)
-    if not p.is_file():
-        raise SweepError(f"calibration file {str(p)!r} does not exist")
-    try:
-        data = tomllib.loads(p.read_text()) if p.suffix.lower() == ".toml" else json.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise SweepError(f"{p.name}: cannot parse: {exc}") from None
-    allowed_top = ("version", "source", "objectives", "weights", "shifts")
-    for k in data:
-        if k not in allowed_top:
-            raise SweepError(f"{p.name}: unknown key {k!r}; allowed: {_allowed(allowed_top)}")
-    if data.get("version") != 1:
-        raise SweepError(f"{p.name}: version must be 1, found {data.get('version')!r}")
-    shifts = {}
-    for name, s in (data.get("shifts") or {}).items():
-        where = f"{p.name}: shifts.{name}"
-        for k in s:
-            if k not in ("controller", "score", "runs", "settings"):
-                raise SweepError(f"{where}: unknown key {k!r}; allowed: controller, score, runs, settings")
-        controller = s.get("controller")
-        if controller not in CONTROLLER_PARAMETERS:
-            raise SweepError(f"{where}: controller {controller!r}; allowed: {_allowed(CONTROLLER_PARAMETERS)}")
-        settings = dict(s.get("settings") or {})
-        for k, v in settings.items():
-            if k not in CONTROLLER_PARAMETERS[controller]:
-                raise SweepError(f"{where}.settings: unknown key {k!r}; allowed: "
-                                 f"{_allowed(CONTROLLER_PARAMETERS[controller])}")
-            if not _is_number(v):
-                raise SweepError(f"{where}.settings.{k}: expected a number, found {v!r}")
-        shifts[_parse_shift(name, where)] = ShiftCalibration(controller, {k: float(v) for k, v in settings.items()},
-                                                             float(s.get("score", math.nan)), int(s.get("runs", 0)))
-    return Calibration(shifts, tuple(data.get("objectives", DEFAULT_OBJECTIVES)), dict(data.get("weights", {})),
-                       str(data.get("source", "")))
+    cal = Calibration(shifts, tuple(objectives), {o: float((weights or {}).get(o, 1.0)) for o in objectives}, source)
+    return save_calibration(cal, path)

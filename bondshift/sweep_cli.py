@@ -20,7 +20,7 @@ __all__ = ["calibrate_command", "pareto_command", "sweep_app", "sweep_command"]
 sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Pareto front, calibration.",
                         no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 
-_OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, one file per finished batch).")
+_OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, written as runs finish).")
 _OBJ = typer.Option("--objectives", help="Comma-separated objectives (default: those of the sweep's spec).")
 
 
@@ -34,9 +34,16 @@ def sweep_command(
         int | None, typer.Option("--workers", help="Worker processes of the LocalCluster (default: one per core).")
     ] = None,
     serial: Annotated[bool, typer.Option("--serial", help="Run in this process, without Dask.")] = False,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue the sweep in --out, skipping runs done.")] = False,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the sweep in --out (same spec), skipping runs done.")
+    ] = False,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Delete the results already in --out and start afresh.")
+    ] = False,
     retry_failed: Annotated[bool, typer.Option("--retry-failed", help="With --resume: run failed runs again.")] = False,
-    batch_size: Annotated[int | None, typer.Option("--batch-size", help="Runs per task and per Parquet file.")] = None,
+    batch_size: Annotated[
+        int | None, typer.Option("--batch-size", help="Runs per Dask task (default: sized as the sweep goes).")
+    ] = None,
     max_runs: Annotated[int | None, typer.Option("--max-runs", help="Stop after this many new runs.")] = None,
     pareto: Annotated[str | None, typer.Option("--pareto", help="Also plot the Pareto front to this PNG.")] = None,
     calibration: Annotated[
@@ -46,7 +53,8 @@ def sweep_command(
 ) -> None:
     """Run the scenario sweep SPEC; results stream to a Parquet dataset in --out.
 
-    Interrupt with Ctrl-C at any time: finished runs are on disk; ``--resume`` continues.
+    Interrupt with Ctrl-C at any time: finished runs are on disk; ``--resume`` continues
+    (with the same spec: a changed one is refused, naming the change).
 
     Examples: ``bondshift sweep upshifts.toml -o runs/``, ``bondshift sweep upshifts.toml -o runs/ --resume``,
     ``bondshift sweep upshifts.toml --scheduler tcp://10.0.0.5:8786 --calibration calibration.toml``
@@ -56,8 +64,8 @@ def sweep_command(
     the_spec = load_spec(spec)
     try:
         summary = run_sweep(the_spec, out, executor="serial" if serial else "dask", scheduler=scheduler,
-                            n_workers=workers, resume=resume, retry_failed=retry_failed, batch_size=batch_size,
-                            max_runs=max_runs, progress=not quiet)
+                            n_workers=workers, resume=resume, retry_failed=retry_failed, overwrite=overwrite,
+                            batch_size=batch_size, max_runs=max_runs, progress=not quiet)
     except KeyboardInterrupt:
         done = len(load_results(out))
         typer.echo(f"interrupted: {done} runs are saved in {out}/; continue with --resume", err=True)

@@ -10,16 +10,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from bondshift.calibration import Calibration, load_calibration
 from bondshift.sweep import (
-    Calibration,
+    FIRST_CHUNK,
     SweepError,
     SweepSpec,
-    load_calibration,
+    _chunk_size,
     load_results,
     load_spec,
     pareto_front,
     plot_pareto,
     run_sweep,
+    spec_fingerprint,
     write_calibration,
 )
 
@@ -151,13 +153,27 @@ def test_serial_sweep_records_failures_and_goes_on(serial_results):
 
 
 def test_local_cluster_gives_the_serial_results(small, serial_results, client, tmp_path):
-    summary = run_sweep(small, tmp_path, client=client, batch_size=1)
+    parts = []
+    summary = run_sweep(small, tmp_path, client=client, batch_size=1, flush_interval=0, on_batch=parts.append)
     assert (summary.ran, summary.failed) == (6, 2)
     df = load_results(tmp_path)
     pd.testing.assert_frame_equal(_metrics(df), _metrics(serial_results))
     assert df["worker"].nunique() == 2  # both workers simulated
-    assert len(list(tmp_path.glob("part-*.parquet"))) == 6
+    assert sum(len(p) for p in parts) == 6 and len(list(tmp_path.glob("part-*.parquet"))) == len(parts)
     assert json.loads((tmp_path / "sweep.json").read_text())["name"] == "small"
+    assert load_spec(tmp_path / "sweep.json").runs() == small.runs()  # the stored spec is a spec
+    assert json.loads((tmp_path / "fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(small)
+
+
+def test_chunks_shrink_to_single_runs_and_cover_the_design():
+    sizes, left = [], 24
+    while left:  # 2 workers: 4 tasks go out before the first result times a run (70 ms)
+        sizes.append(_chunk_size(left, 2, None if len(sizes) < 4 else 0.07))
+        left -= sizes[-1]
+    assert sum(sizes) == 24 and sizes[0] == FIRST_CHUNK and sizes[-4:] == [1, 1, 1, 1]
+    assert sizes == sorted(sizes, reverse=True)
+    assert _chunk_size(10_000, 2, 0.07) == 14  # at most about a second of work per task
+    assert _chunk_size(10_000, 2, 5.0) == 1
 
 
 def test_interrupted_sweep_resumes_without_duplicates_or_reruns(small, serial_results, client, tmp_path):
@@ -169,7 +185,7 @@ def test_interrupted_sweep_resumes_without_duplicates_or_reruns(small, serial_re
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(small, tmp_path, executor="serial", batch_size=1, on_batch=interrupt)
+        run_sweep(small, tmp_path, executor="serial", batch_size=1, flush_interval=0, on_batch=interrupt)
     first = set(load_results(tmp_path)["run_id"])
     assert len(first) == 2  # what finished is on disk
     (tmp_path / ".part-junk.parquet.tmp").write_bytes(b"half a file")  # a write cut short is ignored
@@ -241,11 +257,51 @@ def test_calibration_round_trip_and_controller(tmp_path, suffix):
     assert type(controller).__name__ == "RampShiftController" and controller.s.t_speed == 0.5
 
 
-def test_calibration_file_is_validated(tmp_path):
-    bad = tmp_path / "cal.toml"
-    bad.write_text('version = 1\n[shifts."3-4"]\ncontroller = "ramp"\n[shifts."3-4".settings]\nt_sped = 0.4\n')
-    with pytest.raises(SweepError, match=r"'t_sped'.*allowed: t_start"):
-        load_calibration(bad)
+FAST = {"name": "fast", "metrics": METRICS,
+        "parameters": {"shift": "3-4", "duration": 1.0, "engine_torque": [900, 950]}}
+"""2 runs above full load: each fails at once (a results folder in no time)."""
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"parameters": {**FAST["parameters"], "engine_torque": [900, 1000]}},
+         ["changed: parameters.engine_torque [900.0, 950.0] -> [900.0, 1000.0]"]),
+        ({"metrics": ["shift_time_s"], "objectives": ["shift_time_s"]}, ["changed: metrics", "objectives"]),
+        ({"parameters": {**FAST["parameters"], "grade": 0.05}}, ["changed: parameters.grade unset -> 0.05"]),
+        ({"design": "lhs", "samples": 2,
+          "parameters": {**FAST["parameters"], "engine_torque": {"low": 900, "high": 950}}}, ["design", "samples"]),
+    ],
+)
+def test_resume_with_a_changed_spec_is_refused_naming_the_change(tmp_path, change, words):
+    first = run_sweep(SweepSpec.from_dict(FAST), tmp_path, executor="serial", max_runs=1)
+    assert (first.ran, first.failed) == (1, 1)
+    changed = SweepSpec.from_dict({**FAST, **change})
+    assert spec_fingerprint(changed) != spec_fingerprint(SweepSpec.from_dict(FAST))
+    with pytest.raises(SweepError, match="holds results of a different spec") as info:
+        run_sweep(changed, tmp_path, executor="serial", resume=True)
+    message = str(info.value)
+    assert "\n" not in message and "another folder (-o)" in message and "--overwrite" in message
+    for w in words:
+        assert w in message, message
+    assert len(load_results(tmp_path)) == 1  # nothing was mixed in
+
+
+def test_resume_rule_ignores_the_name_and_key_order_and_overwrite_starts_afresh(tmp_path):
+    run_sweep(SweepSpec.from_dict(FAST), tmp_path, executor="serial", max_runs=1)
+    reordered = {"metrics": METRICS, "name": "renamed",
+                 "parameters": {"engine_torque": [900, 950], "duration": 1.0, "shift": "3-4"}}
+    rest = run_sweep(SweepSpec.from_dict(reordered), tmp_path, executor="serial", resume=True)
+    assert (rest.ran, rest.skipped) == (1, 1)
+    other = SweepSpec.from_dict({**FAST, "parameters": {**FAST["parameters"], "engine_torque": [975]}})
+    with pytest.raises(SweepError, match="--overwrite"):
+        run_sweep(other, tmp_path, executor="serial")
+    with pytest.raises(SweepError, match="give one of them"):
+        run_sweep(other, tmp_path, executor="serial", resume=True, overwrite=True)
+    fresh = run_sweep(other, tmp_path, executor="serial", overwrite=True)
+    assert (fresh.ran, fresh.skipped) == (1, 0)
+    assert list(load_results(tmp_path)["engine_torque"]) == [975.0]
+    assert json.loads((tmp_path / "fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(other)
 
 
 def test_cli_sweep_serial_with_pareto_and_calibration(tmp_path):

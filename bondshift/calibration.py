@@ -1,0 +1,455 @@
+"""Calibration files: the best controller settings per shift type, as a sweep writes them.
+
+A calibration file (``.toml`` or ``.json``, written by :func:`bondshift.sweep.write_calibration`
+or ``bondshift sweep ... --calibration FILE``) maps a shift type to the controller that
+scored best on it and that controller's settings, plus the best settings of every other
+controller the sweep tried on that shift::
+
+    version = 1
+    source = "upshift-ramps"                # the sweep's name
+    objectives = ["peak_jerk_mps3", "clutch_energy_J", "shift_time_s"]
+    [weights]
+    peak_jerk_mps3 = 2.0
+    [shifts."3-4"]
+    controller = "ramp"                     # the best controller on 3 -> 4
+    score = 0.93                            # its mean normalised weighted objective
+    runs = 3                                # operating points it was scored on
+    [shifts."3-4".settings]                 # RampSettings fields
+    t_speed = 0.5
+    [shifts."3-4".controllers.pid]          # optional: the best of another controller
+    score = 1.04
+    runs = 3
+    [shifts."3-4".controllers.pid.settings] # PIDGains kp, ki, kd and PIDShiftSettings fields
+    kp = 20.0
+
+Reading (:func:`load_calibration`) goes through ``tomllib`` or ``json`` only (nothing is
+evaluated) and validates every key: an unknown one is named with the allowed ones, a
+setting is checked for its type by :func:`bondshift.compare.check_settings` and for its
+range by the settings class it goes to (``RampSettings``, ``PIDGains``,
+``PIDShiftSettings``, ``MPCTuning``).  Every problem raises :class:`CalibrationError` (a
+``ValueError``: one readable line in the CLI).
+
+Using one::
+
+    from bondshift.calibration import load_calibration, settings_for, calibrated_controller
+
+    cal = load_calibration("calibration.toml")
+    s = settings_for(cal, scenario, "pid")        # ControllerSettings: .values, .to_kwargs()
+    compare(scenario, ["pid"], out, settings={"pid": s.values})   # bondshift.compare
+    controller = calibrated_controller(cal, scenario, pedal, "pid")  # or the controller itself
+
+The settings are those of :data:`bondshift.compare.CONTROLLER_SETTINGS`, so ``values`` plug
+into :func:`bondshift.compare.make_controller` and :func:`bondshift.compare.compare`
+(``settings={name: values}``) as they are, and a controller name means the same as in
+``bondshift simulate -c NAME``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "CONTROLLER_PARAMETERS",
+    "Calibration",
+    "CalibrationError",
+    "ControllerSettings",
+    "ShiftCalibration",
+    "build_controller",
+    "calibrated_controller",
+    "load_calibration",
+    "save_calibration",
+    "settings_for",
+]
+
+VERSION = 1
+TOP_KEYS = ("version", "source", "objectives", "weights", "shifts")
+SHIFT_KEYS = ("controller", "score", "runs", "settings", "controllers")
+ENTRY_KEYS = ("score", "runs", "settings")
+
+
+class CalibrationError(ValueError):
+    """A calibration file, or a use of one, that does not fit (one readable line naming the key)."""
+
+
+def _controller_parameters() -> dict[str, tuple[str, ...]]:
+    from .compare import CONTROLLER_SETTINGS
+
+    return {name: tuple(settings) for name, settings in CONTROLLER_SETTINGS.items()}
+
+
+CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = _controller_parameters()
+"""Controller name -> settings a sweep may vary and a calibration may set.
+
+The settings of :data:`bondshift.compare.CONTROLLER_SETTINGS` (their types there: numbers,
+integers such as the MPC's ``Np``, booleans): ``ramp`` the
+:class:`controllers.ramps.RampSettings` fields, ``pid`` and ``pid_multi`` the
+:class:`controllers.pid.PIDGains` and :class:`controllers.pid.PIDShiftSettings` fields
+(``speed_time`` is the target speed-phase duration), ``mpc`` and ``mimo_mpc`` the
+:class:`controllers.shift_control.MPCTuning` fields besides those.
+"""
+
+
+def setting_type(controller: str, name: str) -> type:
+    """``float``, ``int`` or ``bool``: the type of setting ``name`` of ``controller``."""
+    from .compare import CONTROLLER_SETTINGS
+
+    return CONTROLLER_SETTINGS[controller][name]
+
+
+def _allowed(keys) -> str:
+    return ", ".join(keys)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# ----------------------------------------------------------------------------- the data
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Calibrated settings of one controller on one shift.
+
+    Attributes
+    ----------
+    controller
+        A key of :data:`CONTROLLER_PARAMETERS`.
+    values
+        Setting name -> value (a number, or an integer or boolean where the setting is one);
+        the settings not given keep the controller's defaults.
+    score, runs
+        Mean normalised weighted objective over the sweep's operating points, and how many.
+    """
+
+    controller: str
+    values: Mapping[str, Any] = field(default_factory=dict)
+    score: float = math.nan
+    runs: int = 0
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The settings as the controller's factory in :data:`bondshift.compare.CONTROLLERS` takes them.
+
+        :func:`bondshift.compare.settings_objects` of the values: ``settings``
+        (``RampSettings`` / ``PIDShiftSettings``), ``gains`` (``PIDGains``), ``tuning``
+        (``MPCTuning``), each the controller's tuned defaults with these values replaced.
+
+        Raises
+        ------
+        CalibrationError
+            For a name the controller does not have, or a value of the wrong type or range.
+        """
+        return _checked(self.controller, self.values)[1]
+
+    def describe(self) -> str:
+        """``pid kp=20, ki=150`` (or ``pid (defaults)``)."""
+        if not self.values:
+            return f"{self.controller} (defaults)"
+        return f"{self.controller} " + ", ".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in self.values.items())
+
+
+def _checked(controller: str, values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``values`` checked by :func:`bondshift.compare.check_settings` and their settings objects."""
+    from .compare import ControllerSettingsError, check_settings, settings_objects
+
+    try:
+        checked = check_settings(controller, values)
+        return checked, settings_objects(controller, checked)
+    except ControllerSettingsError as exc:
+        raise CalibrationError(" ".join(str(exc).split())) from None
+
+
+@dataclass(frozen=True)
+class ShiftCalibration:
+    """The calibration of one shift type: the best controller and the best settings of each controller tried."""
+
+    controller: str
+    controllers: Mapping[str, ControllerSettings]
+
+    def __post_init__(self):
+        if self.controller not in self.controllers:
+            raise CalibrationError(f"the chosen controller {self.controller!r} has no settings entry")
+
+    @property
+    def best(self) -> ControllerSettings:
+        """The chosen controller's settings."""
+        return self.controllers[self.controller]
+
+    @property
+    def settings(self) -> Mapping[str, float]:
+        return self.best.values
+
+    @property
+    def score(self) -> float:
+        return self.best.score
+
+    @property
+    def runs(self) -> int:
+        return self.best.runs
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Best controller settings per shift type (``(from_gear, to_gear)`` -> :class:`ShiftCalibration`)."""
+
+    shifts: Mapping[tuple[str, str], ShiftCalibration]
+    objectives: tuple[str, ...] = ()
+    weights: Mapping[str, float] = field(default_factory=dict)
+    source: str = ""
+    path: str = ""
+
+    def for_shift(self, from_gear: str, to_gear: str) -> ShiftCalibration | None:
+        """The calibration of the shift ``from_gear`` -> ``to_gear``, or None."""
+        return self.shifts.get((str(from_gear), str(to_gear)))
+
+    def settings_for(self, from_gear: str, to_gear: str, controller: str | None = None) -> ControllerSettings | None:
+        """Settings of ``controller`` (default: the shift's best) on the shift, or None where not calibrated."""
+        cal = self.for_shift(from_gear, to_gear)
+        if cal is None:
+            return None
+        return cal.best if controller is None else cal.controllers.get(controller)
+
+    def controller(self, scenario, pedal: float, default: str = "pid"):
+        """The calibrated controller for ``scenario``: its shift's best; ``default`` at its defaults if absent."""
+        cal = self.for_shift(scenario.from_gear, scenario.to_gear)
+        if cal is None:
+            return build_controller(default, scenario, pedal)
+        return build_controller(cal.controller, scenario, pedal, cal.settings)
+
+
+# ----------------------------------------------------------------------------- using one
+def _name(calibration: Calibration) -> str:
+    return Path(calibration.path).name if calibration.path else "calibration"
+
+
+def settings_for(calibration: Calibration, scenario, controller: str | None = None) -> ControllerSettings:
+    """The settings to apply for ``scenario``'s shift type with ``controller`` (default: the shift's best).
+
+    ``scenario`` is anything with ``from_gear`` and ``to_gear`` (a
+    :class:`~bondshift.scenarios.ShiftScenario`), or a ``(from_gear, to_gear)`` pair.
+
+    Raises
+    ------
+    CalibrationError
+        When the calibration has no entry for that shift, or none for that controller on it
+        (the message lists what it does have).
+    """
+    a, b = (scenario if isinstance(scenario, tuple) else (scenario.from_gear, scenario.to_gear))
+    a, b = str(a), str(b)
+    cal = calibration.for_shift(a, b)
+    if cal is None:
+        have = ", ".join(f"{x}-{y}" for x, y in calibration.shifts) or "none"
+        raise CalibrationError(f"{_name(calibration)}: no calibration for the {a}-{b} shift (it calibrates: {have})")
+    if controller is None:
+        return cal.best
+    if controller not in cal.controllers:
+        raise CalibrationError(f"{_name(calibration)}: no {controller} settings for the {a}-{b} shift (it "
+                               f"calibrates {_allowed(cal.controllers)} there); use one of those controllers")
+    return cal.controllers[controller]
+
+
+def build_controller(name: str, scenario, pedal: float, settings: Mapping[str, Any] | None = None):
+    """The controller ``name`` for ``scenario`` with ``settings`` applied (:func:`bondshift.compare.make_controller`).
+
+    The same controller ``bondshift simulate -c NAME`` runs; the settings given replace its
+    tuned defaults (see :meth:`ControllerSettings.to_kwargs`).
+    """
+    from .compare import make_controller
+
+    return make_controller(name, scenario, pedal, dict(settings or {}))
+
+
+def calibrated_controller(calibration: Calibration, scenario, pedal: float, controller: str | None = None, *,
+                          fallback: bool = False):
+    """``controller`` (default: the shift's best) for ``scenario`` with the calibrated settings of its shift.
+
+    With ``fallback=True`` a shift (or controller) the calibration does not cover gets
+    ``controller`` (default ``pid``) at its defaults instead of a :class:`CalibrationError`.
+    """
+    try:
+        s = settings_for(calibration, scenario, controller)
+    except CalibrationError:
+        if not fallback:
+            raise
+        return build_controller(controller or "pid", scenario, pedal)
+    return build_controller(s.controller, scenario, pedal, s.values)
+
+
+# ----------------------------------------------------------------------------- reading
+def _parse_shift(name: str, where: str) -> tuple[str, str]:
+    from gearbox_models.shift_table import SHIFT_TABLE
+
+    parts = str(name).replace("->", "-").split("-")
+    if len(parts) != 2 or not all(p.strip() for p in parts):
+        raise CalibrationError(f"{where}: a shift is written FROM-TO (e.g. '3-4'), found {name!r}")
+    a, b = parts[0].strip(), parts[1].strip()
+    for g in (a, b):
+        if g not in SHIFT_TABLE:
+            raise CalibrationError(f"{where}: unknown gear {g!r}; gears are {_allowed(SHIFT_TABLE)}")
+    return a, b
+
+
+def _table(v, where: str) -> Mapping:
+    if not isinstance(v, Mapping):
+        raise CalibrationError(f"{where} must be a table, found {type(v).__name__} {v!r}")
+    return v
+
+
+def _entry(controller: Any, data: Mapping, where: str, keys: tuple[str, ...]) -> ControllerSettings:
+    for k in data:
+        if k not in keys:
+            raise CalibrationError(f"{where}: unknown key {k!r}; allowed: {_allowed(keys)}")
+    if controller not in CONTROLLER_PARAMETERS:
+        raise CalibrationError(f"{where}: controller {controller!r} is not known; allowed: "
+                               f"{_allowed(CONTROLLER_PARAMETERS)}")
+    settings = dict(_table(data.get("settings", {}), f"{where}.settings"))
+    try:
+        settings, _ = _checked(controller, settings)  # names, types, then the ranges of the settings classes
+    except CalibrationError as exc:
+        raise CalibrationError(f"{where}.settings: {exc}") from None
+    score = data.get("score", math.nan)
+    if isinstance(score, bool) or not isinstance(score, (int, float)):
+        raise CalibrationError(f"{where}.score: expected a number, found {score!r}")
+    runs = data.get("runs", 0)
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 0:
+        raise CalibrationError(f"{where}.runs: expected a non-negative integer, found {runs!r}")
+    return ControllerSettings(controller, settings, float(score), runs)
+
+
+def calibration_from_dict(data: Any, name: str = "calibration") -> Calibration:
+    """Validate calibration data read from a file (see the module docstring for the layout)."""
+    if not isinstance(data, Mapping):
+        raise CalibrationError(f"{name}: a calibration is a table of keys ({_allowed(TOP_KEYS)}), "
+                               f"found {type(data).__name__}")
+    for k in data:
+        if k not in TOP_KEYS:
+            raise CalibrationError(f"{name}: unknown key {k!r}; allowed: {_allowed(TOP_KEYS)}")
+    if data.get("version") != VERSION:
+        raise CalibrationError(f"{name}: version must be {VERSION}, found {data.get('version')!r}")
+    source = data.get("source", "")
+    if not isinstance(source, str):
+        raise CalibrationError(f"{name}: source must be a string, found {source!r}")
+    objectives = data.get("objectives", [])
+    if not isinstance(objectives, list) or not all(isinstance(o, str) for o in objectives):
+        raise CalibrationError(f"{name}: objectives must be a list of metric names, found {objectives!r}")
+    weights = dict(_table(data.get("weights", {}), f"{name}: weights"))
+    for k, v in weights.items():
+        if objectives and k not in objectives:
+            raise CalibrationError(f"{name}: weights: unknown key {k!r}; allowed: {_allowed(objectives)}")
+        if not _is_number(v) or v < 0:
+            raise CalibrationError(f"{name}: weights.{k} must be a non-negative number, found {v!r}")
+    shifts_data = _table(data.get("shifts", {}), f"{name}: shifts")
+    if not shifts_data:
+        raise CalibrationError(f"{name}: no shifts: a calibration needs at least one [shifts.\"FROM-TO\"] table")
+    shifts: dict[tuple[str, str], ShiftCalibration] = {}
+    for shift_name, s in shifts_data.items():
+        where = f"{name}: shifts.{shift_name}"
+        key = _parse_shift(shift_name, where)
+        if key in shifts:
+            raise CalibrationError(f"{where}: the {key[0]}-{key[1]} shift is given twice")
+        s = _table(s, where)
+        for k in s:
+            if k not in SHIFT_KEYS:
+                raise CalibrationError(f"{where}: unknown key {k!r}; allowed: {_allowed(SHIFT_KEYS)}")
+        if "controller" not in s:
+            raise CalibrationError(f"{where}: controller is missing; allowed: {_allowed(CONTROLLER_PARAMETERS)}")
+        best = s["controller"]
+        entries = {best: _entry(best, {k: v for k, v in s.items() if k in ENTRY_KEYS}, where, SHIFT_KEYS)}
+        for c, e in _table(s.get("controllers", {}), f"{where}.controllers").items():
+            if c == best:
+                raise CalibrationError(f"{where}.controllers.{c}: repeats the chosen controller; its settings are "
+                                       f"[shifts.{shift_name}.settings]")
+            entries[c] = _entry(c, _table(e, f"{where}.controllers.{c}"), f"{where}.controllers.{c}", ENTRY_KEYS)
+        shifts[key] = ShiftCalibration(best, entries)
+    return Calibration(shifts, tuple(objectives), {k: float(v) for k, v in weights.items()}, source)
+
+
+def load_calibration(path: str | os.PathLike) -> Calibration:
+    """Read and validate a calibration file (``.toml`` or ``.json``; nothing in it is evaluated).
+
+    Raises
+    ------
+    CalibrationError
+        For a missing or unparsable file, an unknown key (named, with the allowed ones), a
+        gear or controller that does not exist, or a setting value its controller rejects.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise CalibrationError(f"{p.name}: a calibration file is .toml or .json, found {suffix or 'no suffix'!r}")
+    if not p.is_file():
+        raise CalibrationError(f"calibration file {str(p)!r} does not exist")
+    try:
+        text = p.read_text()
+        data = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CalibrationError(f"{p.name}: cannot parse: {' '.join(str(exc).split())}") from None
+    return replace(calibration_from_dict(data, p.name), path=str(p))
+
+
+# ----------------------------------------------------------------------------- writing
+def calibration_to_dict(calibration: Calibration) -> dict[str, Any]:
+    """The file layout of ``calibration`` (plain data; see the module docstring)."""
+
+    def entry(e: ControllerSettings) -> dict[str, Any]:
+        return {"score": e.score, "runs": e.runs, "settings": dict(e.values)}
+
+    shifts = {}
+    for (a, b), s in calibration.shifts.items():
+        d: dict[str, Any] = {"controller": s.controller, **entry(s.best)}
+        others = {c: entry(e) for c, e in s.controllers.items() if c != s.controller}
+        if others:
+            d["controllers"] = others
+        shifts[f"{a}-{b}"] = d
+    return {"version": VERSION, "source": calibration.source, "objectives": list(calibration.objectives),
+            "weights": dict(calibration.weights), "shifts": shifts}
+
+
+def save_calibration(calibration: Calibration, path: str | os.PathLike) -> Path:
+    """Write ``calibration`` to a ``.toml`` or ``.json`` file (a temporary file, then renamed)."""
+    out = Path(path)
+    data = calibration_to_dict(calibration)
+    if out.suffix.lower() == ".json":
+        text = json.dumps(data, indent=2)
+    elif out.suffix.lower() == ".toml":
+        text = _toml(data)
+    else:
+        raise CalibrationError(f"{out.name}: a calibration file is .toml or .json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)
+    return out
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def _toml(data: Mapping[str, Any]) -> str:
+    def scalars(d):
+        return [f"{k} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, Mapping)]
+
+    lines = ["# bondshift calibration: best controller settings per shift type (bondshift sweep)", *scalars(data)]
+    lines += ["", "[weights]", *scalars(data["weights"])]
+    for name, s in data["shifts"].items():
+        head = f"shifts.{json.dumps(name)}"
+        lines += ["", f"[{head}]", *scalars(s), f"[{head}.settings]", *scalars(s["settings"])]
+        for c, e in s.get("controllers", {}).items():
+            lines += [f"[{head}.controllers.{c}]", *scalars(e), f"[{head}.controllers.{c}.settings]",
+                      *scalars(e["settings"])]
+    return "\n".join(lines) + "\n"
