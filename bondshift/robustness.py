@@ -15,8 +15,8 @@ phase 0.4 s) with one error at a time (:data:`PERTURBATIONS`):
   sample (the measurement ``e(engine_torque)`` is scaled before the controller sees it);
   the driver's pedal, and so the real torque, is the nominal one.
 
-Controllers: the four of the head to head (:func:`bondshift.experiments.make_controller`:
-``ramp``, ``PID``, ``MPC``, ``MIMO MPC``) and ``PID (13)``, the PID shift controller tuned
+Controllers: those of the head to head (:func:`bondshift.experiments.make_controller`:
+``ramp``, ``PID``, ``MPC``, ``MIMO MPC``, ...) and ``PID (13)``, the PID shift controller tuned
 over 13 shifts (:func:`bondshift.scenarios.pid_for_plan`, it uses the planned, not the
 measured, input torque).  Each row has the metrics of the head to head plus their ratio to
 the same controller's nominal run.  This extends :func:`bondshift.experiments.robustness`
@@ -36,7 +36,7 @@ import numpy as np
 
 from simulator import Command, Measurement
 
-from .experiments import NOMINAL, ROW_KEYS, _extra_metrics, _final_locked, make_controller, plan_for
+from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, _final_locked, make_controller, plan_for
 from .scenarios import GEARBOX_PREFIX, ShiftScenario, pid_for_plan, run_shift
 
 __all__ = [
@@ -52,8 +52,9 @@ __all__ = [
     "robustness_table",
 ]
 
-CONTROLLER_KINDS = ("ramp", "PID", "MPC", "MIMO MPC", "PID (13)")
-"""Controllers of the experiment (the first four by :func:`bondshift.experiments.make_controller`)."""
+CONTROLLER_KINDS = (*CONTROLLERS, "PID (13)")
+"""Controllers of the experiment: those of the head to head (:data:`bondshift.experiments.CONTROLLERS`,
+built by :func:`bondshift.experiments.make_controller`) and ``"PID (13)"``."""
 
 RATIO_KEYS = ("speed_phase_s", "peak_jerk_mps3", "clutch_energy_J", "output_torque_dip_pct")
 """Metrics also given as the ratio to the controller's nominal run."""
