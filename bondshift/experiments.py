@@ -57,6 +57,9 @@ import numpy as np
 from controllers.pid import PIDGains, PIDShiftSettings
 from controllers.ramps import RampSettings
 from controllers.shift_control import (
+    LOW_HEAT_PID_GAINS,
+    MIMO_LOW_HEAT_TRAJECTORY,
+    MIMO_MPC_LOW_HEAT_TUNING,
     MIMO_MPC_TUNING,
     MIMO_SPEED_PHASE_TUNING,
     MIMO_TRAJECTORY,
@@ -513,12 +516,12 @@ TUNING_DURATIONS = (0.3, 0.4, 0.5)
 
 
 def tuning_cost(kind: str, scenario: ShiftScenario = NOMINAL, durations: Sequence[float] = TUNING_DURATIONS,
-                **kwargs) -> float:
+                scales: CostScales = CostScales(), **kwargs) -> float:
     """Mean :func:`shift_cost` of ``kind`` over ``durations`` (``kwargs`` to :func:`make_controller`)."""
     costs = []
     for d in durations:
         m = evaluate(kind, scenario, d, **kwargs)
-        costs.append(shift_cost(m, d))
+        costs.append(shift_cost(m, d, scales))
     return float(np.mean(costs))
 
 
@@ -541,7 +544,7 @@ def calibrate_landing(candidates: Sequence[float] = (0.25, 0.5, 1.0, 2.0), scena
 
 def tune_pid_gains(settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL, *,
                    n_screen: int = 16, max_evaluations: int = 80, seed: int = 0, kind: str = "PID",
-                   x0: PIDGains | None = None):
+                   x0: PIDGains | None = None, scales: CostScales = CostScales()):
     """Speed-phase PID gains by :func:`controllers.pid.tune_pid` on the mean :func:`shift_cost`.
 
     Box (log10): ``kp`` 1-100 1/s, ``ki`` 1-3000 1/s^2, ``kd`` 0.001-0.3 (as the PID's own
@@ -552,7 +555,7 @@ def tune_pid_gains(settings: PIDShiftSettings, scenario: ShiftScenario = NOMINAL
 
     if kind not in ("PID", "PID (trajectory)"):
         raise ExperimentError(f"tune_pid_gains tunes 'PID' or 'PID (trajectory)', found {kind!r}")
-    return tune_pid(lambda g: tuning_cost(kind, scenario, gains=g, settings=settings),
+    return tune_pid(lambda g: tuning_cost(kind, scenario, gains=g, settings=settings, scales=scales),
                     {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3)}, n_screen=n_screen,
                     max_evaluations=max_evaluations, seed=seed, x0=x0)
 
@@ -586,7 +589,8 @@ def tune_mpc_weights(kind: str, settings: PIDShiftSettings, scenario: ShiftScena
                      gains: PIDGains | None = None, base: MPCTuning = BASE_TUNING,
                      bounds: Mapping[str, tuple[float, float]] | None = None, n_screen: int = 16,
                      max_evaluations: int = 80, seed: int = 0,
-                     x0: tuple[MPCTuning, TrajectorySettings | None] | None = None) -> MPCTuningResult:
+                     x0: tuple[MPCTuning, TrajectorySettings | None] | None = None,
+                     scales: CostScales = CostScales()) -> MPCTuningResult:
     """MPC weights, horizon and observer noise on the same cost and budget as :func:`tune_pid_gains`.
 
     Also tunes the gains and trajectory of ``"PID (trajectory)"`` (the MIMO MPC's plan with
@@ -635,7 +639,7 @@ def tune_mpc_weights(kind: str, settings: PIDShiftSettings, scenario: ShiftScena
         if keyword == "tuning":
             extra["gains"] = gains
         try:
-            c = tuning_cost(kind, scenario, settings=settings, **extra)
+            c = tuning_cost(kind, scenario, settings=settings, scales=scales, **extra)
         except (ValueError, ArithmeticError, RuntimeError):
             c = 1e6
         trajectories[len(history)] = traj
@@ -671,25 +675,35 @@ def _log_point(names: Sequence[str], x0: tuple[MPCTuning, TrajectorySettings | N
 
 @dataclass(frozen=True)
 class TuningReport:
-    """Everything :func:`tune_all` found, with the wall time of each step [s]."""
+    """Everything :func:`tune_all` found, with the wall time of each step [s].
+
+    ``pid``, ``mpc``, ``mimo``, ``twin``: ``(round 1, round 2)`` results of the PID, the SISO
+    MPC, the MIMO MPC and ``"PID (trajectory)"``.
+    """
 
     landing_slip: float
     landing_costs: dict
-    pid: object
-    mpc: MPCTuningResult
-    mimo: MPCTuningResult
+    pid: tuple
+    mpc: tuple[MPCTuningResult, MPCTuningResult]
+    mimo: tuple[MPCTuningResult, MPCTuningResult]
+    twin: tuple[MPCTuningResult, MPCTuningResult]
     wall_time_s: dict
 
 
 def tune_all(scenario: ShiftScenario = NOMINAL, *, max_evaluations: int = 80, n_screen: int = 16,
-             seed: int = 0) -> TuningReport:
+             seed: int = 0, scales: CostScales = CostScales(), kinds: Sequence[str] = CONTROLLERS[1:]) -> TuningReport:
     """The whole tuning behind the defaults of :mod:`controllers.shift_control`, in order.
 
     1. :func:`calibrate_landing` (4 candidates x 3 durations, PID at its previous defaults);
-    2. :func:`tune_pid_gains` with that landing slip (``max_evaluations`` cost evaluations,
-       each 3 simulated shifts);
-    3. :func:`tune_mpc_weights` for the SISO and the MIMO MPC with the same landing slip, the
-       tuned PID as fallback and the same budget.
+    2. every controller gets the same two rounds on the same cost (:func:`tuning_cost`, each
+       evaluation 3 simulated shifts): round 1, ``n_screen`` Sobol points and Nelder-Mead to
+       ``max_evaluations``; round 2, Nelder-Mead from round 1's best, ``max_evaluations``
+       more.  The PID (:func:`tune_pid_gains`: 3 gains), then with the PID's gains as fallback
+       the SISO MPC (4 values), the MIMO MPC (9: weights, horizon, noise and its trajectory)
+       and its PID twin ``"PID (trajectory)"`` (5: gains and trajectory), by
+       :func:`tune_mpc_weights` (only the ``kinds`` named; the PID always).
+
+    ``scales`` weighs the terms of :func:`shift_cost` (the same for every controller).
     """
     import time
 
@@ -700,16 +714,48 @@ def tune_all(scenario: ShiftScenario = NOMINAL, *, max_evaluations: int = 80, n_
     landing, costs = calibrate_landing(scenario=scenario, gains=DEFAULT_GAINS)
     wall["landing"] = time.perf_counter() - t0
     settings = replace(PIDShiftSettings(), landing_slip=landing)
+    budget = {"max_evaluations": max_evaluations, "seed": seed, "scales": scales}
     t0 = time.perf_counter()
-    pid = tune_pid_gains(settings, scenario, n_screen=n_screen, max_evaluations=max_evaluations, seed=seed)
+    pid1 = tune_pid_gains(settings, scenario, n_screen=n_screen, **budget)
+    pid2 = tune_pid_gains(settings, scenario, n_screen=1, x0=pid1.gains, **budget)
     wall["PID"] = time.perf_counter() - t0
-    out = {}
-    for kind in ("MPC", "MIMO MPC"):
+    gains = min((pid1, pid2), key=lambda r: r.cost).gains
+    out = {k: None for k in ("MPC", "MIMO MPC", "PID (trajectory)")}
+    for kind in (k for k in out if k in kinds):
         t0 = time.perf_counter()
-        out[kind] = tune_mpc_weights(kind, settings, scenario, gains=pid.gains, n_screen=n_screen,
-                                     max_evaluations=max_evaluations, seed=seed)
+        fallback = {"gains": gains} if kind != "PID (trajectory)" else {}
+        first = tune_mpc_weights(kind, settings, scenario, n_screen=n_screen, **fallback, **budget)
+        second = tune_mpc_weights(kind, settings, scenario, n_screen=1, x0=(first.tuning, first.trajectory),
+                                  **fallback, **budget)
+        out[kind] = (first, second)
         wall[kind] = time.perf_counter() - t0
-    return TuningReport(landing, costs, pid, out["MPC"], out["MIMO MPC"], wall)
+    return TuningReport(landing, costs, (pid1, pid2), out["MPC"], out["MIMO MPC"], out["PID (trajectory)"], wall)
+
+
+def low_heat_comparison(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftScenario = NOMINAL) -> list[dict]:
+    """The MIMO MPC against the PID under both tuning costs, at each target duration.
+
+    ``"default"``: :data:`~controllers.shift_control.MIMO_MPC_TUNING` against :data:`PID_GAINS`
+    (the cost of :class:`CostScales`); ``"low heat"``:
+    :data:`~controllers.shift_control.MIMO_MPC_LOW_HEAT_TUNING` with its trajectory against
+    :data:`~controllers.shift_control.LOW_HEAT_PID_GAINS`, both tuned on a cost that weighs the
+    clutch heat twice.  One row per (cost, duration) with the MIMO MPC's and the PID's speed
+    phase, peak jerk, VDV and clutch energy and their ratios.
+    """
+    sets = {"default": ({}, {}),
+            "low heat": ({"tuning": MIMO_MPC_LOW_HEAT_TUNING, "trajectory": MIMO_LOW_HEAT_TRAJECTORY},
+                         {"gains": LOW_HEAT_PID_GAINS})}
+    rows = []
+    for name, (mimo_kw, pid_kw) in sets.items():
+        for d in durations:
+            mimo, pid = evaluate("MIMO MPC", scenario, d, **mimo_kw), evaluate("PID", scenario, d, **pid_kw)
+            row = {"cost": name, "target_s": float(d)}
+            for k in ("speed_phase_s", "peak_jerk_mps3", "vdv_mps175", "clutch_energy_J", "constraint_violations"):
+                row[f"mimo_{k}"], row[f"pid_{k}"] = mimo[k], pid[k]
+            for k in ("peak_jerk_mps3", "vdv_mps175", "clutch_energy_J"):
+                row[f"ratio_{k}"] = mimo[k] / pid[k]
+            rows.append(row)
+    return rows
 
 
 # ============================================================================== experiment 1
@@ -806,9 +852,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.tune:
         rep = tune_all()
         print(f"landing slip {rep.landing_slip} (costs {rep.landing_costs})")
-        print(f"PID {rep.pid.gains} cost {rep.pid.cost:.4f} ({rep.pid.n_evaluations} evaluations)")
-        print(f"MPC {rep.mpc.tuning} cost {rep.mpc.cost:.4f}")
-        print(f"MIMO MPC {rep.mimo.tuning} cost {rep.mimo.cost:.4f}")
+        for i, r in enumerate(rep.pid, 1):
+            print(f"PID round {i}: {r.gains} cost {r.cost:.4f} ({r.n_evaluations} evaluations)")
+        for name, pair in (("MPC", rep.mpc), ("MIMO MPC", rep.mimo), ("PID (trajectory)", rep.twin)):
+            for i, r in enumerate(pair or (), 1):
+                print(f"{name} round {i}: {r.tuning} {r.trajectory} cost {r.cost:.4f}")
         print(f"wall times {rep.wall_time_s}")
     rows = head_to_head()
     print(format_table(rows, markdown=args.markdown))
@@ -817,6 +865,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             v = r["vs_PID_same_measured"]
             print(f"{r['controller']} {r['target_s']:.2f}: vs PID at the same measured duration: peak jerk "
                   f"{v['peak_jerk_mps3']:.2f}, clutch energy {v['clutch_energy_J']:.2f}")
+    print()
+    for r in low_heat_comparison():
+        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
     print()
     for r in thesis_reproduction():
         print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})

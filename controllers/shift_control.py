@@ -88,6 +88,10 @@ from .strategy import PhaseMachine, PhaseSettings, ShiftPlan
 from .trajectory import OutputTorquePath, TrajectorySettings
 
 __all__ = [
+    "LOW_HEAT_COST_ENERGY_SCALE",
+    "LOW_HEAT_PID_GAINS",
+    "MIMO_LOW_HEAT_TRAJECTORY",
+    "MIMO_MPC_LOW_HEAT_TUNING",
     "MIMO_MPC_TUNING",
     "MIMO_SPEED_PHASE_TUNING",
     "MIMO_TRAJECTORY",
@@ -284,7 +288,7 @@ class MPCTuning:
         return (1, *sizes)
 
 
-MPC_TUNING = MPCTuning(Np=9, Nc=4, r_clutch=8.44, r_du_clutch=2.64, disturbance_noise=0.223)
+MPC_TUNING = MPCTuning(Np=10, Nc=4, r_clutch=9.28, r_du_clutch=1.89, disturbance_noise=0.485)
 """SISO MPC tuning of the head to head: the same cost, plant, reference and budget as :data:`PID_GAINS`.
 
 :func:`bondshift.experiments.tune_mpc_weights` (same day and machine, 34 s): log10 box
@@ -293,8 +297,10 @@ MPC_TUNING = MPCTuning(Np=9, Nc=4, r_clutch=8.44, r_du_clutch=2.64, disturbance_
 screening points (seed 0) then bounded Nelder-Mead, 80 evaluations.  Result ``Np`` 9,
 ``r_clutch`` 8.437, ``r_du_clutch`` 2.642, ``disturbance_noise`` 0.2229; cost 2.521
 (screening best 2.547) against the PID's 2.353.  Like the PID's, the optimum stays close
-to the feedforward (``r_clutch`` near the top of its box).  A second round like the PID's (Nelder-Mead from
-these values, 80 evaluations, 55 s) found nothing better: 2.5211 against 2.5214.
+to the feedforward (``r_clutch`` near the top of its box).  Round 2, like the PID's (Nelder-Mead
+from these values, 80 evaluations): ``Np`` 10, ``r_clutch`` 9.283, ``r_du_clutch`` 1.886,
+``disturbance_noise`` 0.4849, cost 2.5211 (against 2.5214: no real gain).  These are the stored
+values (``bondshift.experiments.tune_all`` reproduces them).
 """
 
 MIMO_SPEED_PHASE_TUNING = MPCTuning(Np=20, Nc=4, r_clutch=0.0062, r_engine=0.00745, r_du_clutch=0.760,
@@ -309,30 +315,47 @@ box); cost 2.427 (screening best 2.457).
 """
 
 
-MIMO_MPC_TUNING = MPCTuning(Np=29, Nc=4, q_output=0.0436, r_clutch=2.37, r_engine=1.41, r_du_clutch=17.8,
-                            r_du_engine=13.5, disturbance_noise=0.0342)
+MIMO_MPC_TUNING = MPCTuning(Np=22, Nc=4, q_output=0.0784, r_clutch=0.00982, r_engine=0.0176, r_du_clutch=19.2,
+                            r_du_engine=12.8, disturbance_noise=2.30)
 """MIMO MPC tuning of the head to head: over the torque and speed phases along :data:`MIMO_TRAJECTORY`.
 
-Same cost, plant and procedure as :data:`PID_GAINS` (2026-12-13,
-:func:`bondshift.experiments.tune_mpc_weights`, box :data:`bondshift.experiments.MIMO_BOUNDS`:
-``Np``, ``r_clutch``, ``r_du_clutch``, ``disturbance_noise``, ``r_engine``, ``r_du_engine``,
-``q_output`` and the trajectory's ``handover_time`` and ``exponent``).  Round 1 (before
-``q_output`` existed): 16 Sobol points and Nelder-Mead, 80 evaluations, 97 s, cost 1.887.
-Round 2, like the PID's: Nelder-Mead from round 1's best with ``q_output`` 0.1, 80 evaluations,
-63 s: ``Np`` 29, ``q_output`` 0.0436, ``r_clutch`` 2.372, ``r_engine`` 1.414, ``r_du_clutch``
-17.83, ``r_du_engine`` 13.54, ``disturbance_noise`` 0.0342, handover 0.0654 s, exponent 8.56;
-cost 1.940 against the PID's 2.327 (the code changed between the rounds: the torque-phase
-engine torque now anticipates the rising oncoming capacity, so the costs of the rounds differ).
-Large move suppression on both MVs and a moderate ``r_clutch``: the clutch stays near the planned
-output torque, the engine steers the slip.
+Same cost, plant and two rounds as :data:`PID_GAINS` (2026-12-13,
+:func:`bondshift.experiments.tune_all`, :func:`bondshift.experiments.tune_mpc_weights` on the
+box :data:`bondshift.experiments.MIMO_BOUNDS`: ``Np``, ``r_clutch``, ``r_du_clutch``,
+``disturbance_noise``, ``r_engine``, ``r_du_engine``, ``q_output`` and the trajectory's
+``handover_time`` and ``exponent``, nine values).  Round 1: 16 Sobol points and Nelder-Mead, 80
+evaluations, cost 1.9289; round 2: Nelder-Mead from there, 80 evaluations, cost 1.9287 (only
+the disturbance noise moved, 0.365 -> 2.30); 58 s for both.  Result ``Np`` 22, ``q_output``
+0.0784, ``r_clutch`` 0.00982, ``r_engine`` 0.0176, ``r_du_clutch`` 19.2, ``r_du_engine`` 12.8,
+handover 0.0655 s, exponent 5.39, against the PID's 2.327.  Small level weights and large move
+suppression on both MVs: the feedforward of the plan does the work, the MPC corrects slowly.
 """
 
-MIMO_TRAJECTORY = TrajectorySettings(handover_time=0.0654, exponent=8.56, boost=True)
+MIMO_TRAJECTORY = TrajectorySettings(handover_time=0.0655, exponent=5.39, boost=True)
 """The MIMO MPC's planned shift (:mod:`controllers.trajectory`), tuned with :data:`MIMO_MPC_TUNING`:
 a 65 ms handover with the engine raised (within its full-load torque), a front-loaded slip profile
-(:math:`p = 8.56`: a slip-time integral of 0.19 against the quintic's 0.5, stretched to cross zero
+(:math:`p = 5.39`: a slip-time integral of 0.27 against the quintic's 0.5, stretched to cross zero
 when the quintic would) and the output torque falling along one line over the torque and speed
 phases."""
+
+LOW_HEAT_COST_ENERGY_SCALE = 2500.0
+"""Energy scale [J] of the low-heat tuning cost (:class:`bondshift.experiments.CostScales`; the default is 5000 J)."""
+
+MIMO_MPC_LOW_HEAT_TUNING = MPCTuning(Np=27, Nc=4, q_output=0.00936, r_clutch=0.0726, r_engine=0.0241,
+                                     r_du_clutch=19.0, r_du_engine=11.1, disturbance_noise=0.509)
+"""The MIMO MPC tuned on a cost that weighs clutch heat twice (energy scale 2500 J instead of 5000 J).
+
+The same two rounds as :data:`MIMO_MPC_TUNING` (``tune_all(scales=CostScales(energy=2500))``,
+62 s), cost 2.9212 (round 1: 2.9353).  With it goes :data:`MIMO_LOW_HEAT_TRAJECTORY`, and the
+PID it is compared with is retuned on the same cost (:data:`LOW_HEAT_PID_GAINS`).  A point further
+along the jerk-heat trade-off: less clutch heat, more jerk (docs/experiments.md).
+"""
+
+MIMO_LOW_HEAT_TRAJECTORY = TrajectorySettings(handover_time=0.0652, exponent=8.86, boost=True)
+"""The trajectory tuned with :data:`MIMO_MPC_LOW_HEAT_TUNING` (a more front-loaded slip profile)."""
+
+LOW_HEAT_PID_GAINS = PIDGains(kp=14.3, ki=2.63, kd=0.0130)
+"""The PID's gains on the low-heat cost (two rounds, 36 s; cost 3.6139, round 1 3.6210)."""
 
 
 TRAJECTORY_PID_GAINS = PIDGains(kp=23.3, ki=2497.0, kd=0.00881)

@@ -150,9 +150,10 @@ def test_head_to_head_at_0_4_s():
 
     * the SISO MPC, on the thesis' phase structure, ties the PID: both have their peak jerk in
       the torque phase every controller of that structure shares (4.3 m/s^3, the ramps 28);
-    * the MIMO MPC, over the torque and speed phases along its planned output torque, meets
-      the issue's target against the tuned PID at the same speed-phase duration: peak jerk
-      0.69, VDV 0.66 and clutch energy 0.79 of the PID's (asserted with a few points of margin);
+    * the MIMO MPC, over the torque and speed phases along its planned output torque, against
+      the tuned PID at the same speed-phase duration: peak jerk 0.61, VDV 0.59 of the PID's
+      (the issue's 0.70 met), clutch energy 0.84 (the issue's 0.80 missed); asserted with a
+      few points of margin;
     * its PID twin on the same plan (``PID (trajectory)``) gains part of that, not all.
     """
     rows = {r["controller"]: r for r in head_to_head((TARGET,))}
@@ -165,9 +166,9 @@ def test_head_to_head_at_0_4_s():
     assert mpc["peak_jerk_mps3"] <= 1.05 * pid["peak_jerk_mps3"]
     assert mpc["vs_PID"]["clutch_energy_J"] == pytest.approx(1.0, abs=0.03)
     assert mimo["speed_phase_s"] <= TARGET and abs(mimo["speed_phase_s"] - pid["speed_phase_s"]) <= 0.02
-    assert mimo["vs_PID"]["peak_jerk_mps3"] < 0.75
-    assert mimo["vs_PID"]["vdv_mps175"] < 0.72
-    assert mimo["vs_PID"]["clutch_energy_J"] < 0.82
+    assert mimo["vs_PID"]["peak_jerk_mps3"] < 0.70
+    assert mimo["vs_PID"]["vdv_mps175"] < 0.70
+    assert mimo["vs_PID"]["clutch_energy_J"] < 0.88
     assert mimo["vs_PID"]["clutch_energy_J"] < twin["vs_PID"]["clutch_energy_J"] + 0.05
     assert mpc["solver_failures"] == mimo["solver_failures"] == 0
     table = format_table(list(rows.values()))
@@ -228,3 +229,15 @@ def test_bad_set_ups():
         make_controller("LQR")
     with pytest.raises(ExperimentError, match="positive"):
         make_controller("PID", duration=0.0)
+
+
+def test_the_low_heat_tuning_moves_along_the_trade_off():
+    """Tuned on a cost that weighs heat twice (PID retuned on it too): less heat, more jerk than the default."""
+    from bondshift.experiments import low_heat_comparison
+
+    default, low = low_heat_comparison((TARGET,))
+    assert (default["cost"], low["cost"]) == ("default", "low heat")
+    assert low["ratio_clutch_energy_J"] < 0.80 < default["ratio_clutch_energy_J"]
+    assert default["ratio_peak_jerk_mps3"] < low["ratio_peak_jerk_mps3"] < 0.75
+    assert low["mimo_constraint_violations"] == low["pid_constraint_violations"] == 0
+    assert abs(low["mimo_speed_phase_s"] - low["pid_speed_phase_s"]) <= 0.02
