@@ -87,8 +87,8 @@ from .scenarios import (
     LOCKUP_CAPACITY,
     ShiftRun,
     ShiftScenario,
-    _locked_elements,
     build_plant,
+    final_locked,
     full_load_limit,
     gear_numbers,
     initial_state,
@@ -347,7 +347,7 @@ def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl))
     off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
-    final = _final_locked(run)
+    final = final_locked(run)
     m.update(controller=kind, target_s=float(duration), wall_time_s=run.wall_time_s,
              oncoming_locked=GEARBOX_PREFIX + on in final, offgoing_released=GEARBOX_PREFIX + off not in final)
     m["_run"] = run
@@ -355,15 +355,7 @@ def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4
     return m
 
 
-def _final_locked(run: ShiftRun) -> frozenset[str]:
-    """The elements locked at the end of the run (initial gear plus the recorded switches)."""
-    locked = set(_locked_elements(run.scenario.from_gear))
-    for sw in run.raw.mode_switches:
-        if sw.new == "locked":
-            locked.add(sw.element)
-        elif sw.old == "locked":
-            locked.discard(sw.element)
-    return frozenset(locked)
+
 
 
 # ============================================================================== cost

@@ -36,8 +36,8 @@ import numpy as np
 
 from simulator import Command, Measurement
 
-from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, _final_locked, make_controller, plan_for
-from .scenarios import GEARBOX_PREFIX, ShiftScenario, pid_for_plan, run_shift
+from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, make_controller, plan_for
+from .scenarios import GEARBOX_PREFIX, ShiftScenario, final_locked, pid_for_plan, run_shift
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -208,7 +208,7 @@ def perturbed_run(kind: str, perturbation: Perturbation, scenario: ShiftScenario
         row["phase_timeouts"] = inner.timeouts
     elif kind == "PID (13)":
         row["speed_tracking_rms_rads"] = _pid_tracking_rms(inner)
-    final = _final_locked(run)
+    final = final_locked(run)
     plan = plan_for(plant)
     row["completed"] = bool(GEARBOX_PREFIX + plan.oncoming in final and GEARBOX_PREFIX + plan.offgoing not in final)
     row["wall_time_s"] = time.perf_counter() - t0

@@ -46,6 +46,7 @@ __all__ = [
     "build_plant",
     "coast_torque",
     "controller_limits",
+    "final_locked",
     "full_load_limit",
     "gear_capacities",
     "pid_for_plan",
@@ -522,6 +523,17 @@ def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[floa
     reserve = max(0.0, full_load_limit(scenario) - scenario.engine_torque) if scenario.engine_torque > 0 else 0.0
     out["tau_int"] = (-reserve * (1 + 1e-9), max(scenario.engine_torque, 0.0))
     return out
+
+
+def final_locked(run: ShiftRun) -> frozenset[str]:
+    """The elements locked at the end of ``run`` (the initial gear's plus the recorded switches)."""
+    locked = set(_locked_elements(run.scenario.from_gear))
+    for sw in run.raw.mode_switches:
+        if sw.new == "locked":
+            locked.add(sw.element)
+        elif sw.old == "locked":
+            locked.discard(sw.element)
+    return frozenset(locked)
 
 
 def full_load_limit(scenario: ShiftScenario) -> float:

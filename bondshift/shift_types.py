@@ -45,9 +45,9 @@ from controllers.strategy import ShiftCase, all_single_step_shifts
 from .scenarios import (
     GEARBOX_PREFIX,
     ShiftScenario,
-    _locked_elements,
     build_plant,
     energy_report,
+    final_locked,
     pid_for_plan,
     ramp_for_plan,
     run_shift,
@@ -156,17 +156,6 @@ def _controller(kind: str, scenario: ShiftScenario):
     return pid_for_plan(plan, inputs=inputs, dt=scenario.dt)
 
 
-def _final_locked(run) -> frozenset[str]:
-    """The elements locked at the end of the run (the initial gear plus the recorded switches)."""
-    locked = set(_locked_elements(run.scenario.from_gear))
-    for sw in run.raw.mode_switches:
-        if sw.new == "locked":
-            locked.add(sw.element)
-        elif sw.old == "locked":
-            locked.discard(sw.element)
-    return frozenset(locked)
-
-
 TABLE_KEYS = ("speed_phase_s", "torque_phase_s", "peak_jerk_mps3", "rms_jerk_mps3", "clutch_energy_J",
               "output_torque_dip_pct")
 """The metrics of a row, in table order (from :func:`simulator.metrics.compute_metrics`)."""
@@ -211,7 +200,7 @@ def run_case(case: ShiftCase, kind: str, points: Mapping[ShiftType, OperatingPoi
     row["constraint_violations"] = run.metrics["constraint_violations"]
     row["mode_switches"] = len(run.raw.mode_switches)
     row["timeouts"] = int(ctl.machine.timeouts if hasattr(ctl, "machine") else ctl.timeouts)
-    final = _final_locked(run)
+    final = final_locked(run)
     phases = {p.name for p in run.results.phases}
     row["completed"] = bool(GEARBOX_PREFIX + ctl_oncoming(ctl) in final and GEARBOX_PREFIX + ctl_offgoing(ctl)
                             not in final and {"PREP", "TORQUE", "SPEED", "REINST"} <= phases)
