@@ -501,6 +501,15 @@ def compare(
     return result
 
 
+def _figure_window(runs, settle: float = 0.6) -> tuple[float, float] | None:
+    """Time axis of the figures [s]: from the start to ``settle`` after the last phase of any run (None: all)."""
+    ends = [ph.end for r in runs for ph in r.results.phases]
+    if not ends:
+        return None
+    t_end = min(max(float(r.results.time[-1]) for r in runs), max(ends) + settle)
+    return 0.0, t_end
+
+
 def _signals(run: ShiftRun, oncoming: str, offgoing: str):
     """The :class:`~bondshift.plots.ShiftSignals` of a run (with its target if it has one)."""
     from .plots import ShiftSignals
@@ -521,7 +530,8 @@ def _write(result: Comparison, out_dir: str | Path) -> list[Path]:
     off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
     signals = {n: _signals(r, on, off) for n, r in runs.items()}
     figures = save_shift_figures({n: r.results for n, r in runs.items()}, signals, out,
-                                 prefix=f"shift_{scenario.from_gear}{scenario.to_gear}")
+                                 prefix=f"shift_{scenario.from_gear}{scenario.to_gear}",
+                                 window=_figure_window(runs.values()))
     files = [p for paths in figures.values() for p in paths]
     files.append(write_metrics(out / "metrics.json", result.description(), {n: r.metrics for n, r in runs.items()}))
     csv_path = out / "metrics.csv"
