@@ -163,6 +163,62 @@ def compare(
     run_shift_command(ctx, names, controller_param="controllers", scenario_path=scenario, out=out, as_json=as_json)
 
 
+def _profile_names() -> str:
+    from .cycle import PROFILES
+
+    return ", ".join(PROFILES)
+
+
+@app.command()
+def cycle(
+    profile: Annotated[
+        str | None,
+        typer.Argument(metavar="PROFILE", show_default=False,
+                       help=f"Built-in pedal profile: {_profile_names()} (default thesis); or a .csv file, as --csv."),
+    ] = None,
+    controller: Annotated[
+        str, typer.Option("--controller", "-c", help="Shift controller of every shift: pid or ramp.")
+    ] = "pid",
+    csv_file: Annotated[
+        str | None,
+        typer.Option("--csv", help="Pedal profile from a CSV file instead of PROFILE: header time_s,pedal[,grade_rad] "
+                     "(time in s from 0, pedal 0..1, road grade in rad)."),
+    ] = None,
+    start_gear: Annotated[
+        str | None, typer.Option("--start-gear", help="Gear at t = 0 (default: the built-in profile's; 2 for a CSV).")
+    ] = None,
+    start_speed: Annotated[
+        float | None,
+        typer.Option("--start-speed", help="Engine speed at t = 0 in rpm (default: the built-in profile's; 2000 for a "
+                     "CSV). The car starts rolling, never from rest."),
+    ] = None,
+    calibration: Annotated[
+        str | None,
+        typer.Option("--calibration", help="Not supported by the cycle (its shift controllers run at their default "
+                     "settings): refused with an error, never ignored."),
+    ] = None,
+    out: Annotated[str, _OUT] = "bondshift-out",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the cycle.json document on stdout (nothing else; no progress).")
+    ] = False,
+) -> None:
+    """Drive a pedal profile through the whole powertrain: the schedule picks the gears, a PID or ramp runs each shift.
+
+    Prints the per-shift metrics table; writes cycle_overview.png/.svg, cycle_shifts.csv and cycle.json to OUT.
+
+    The figure: pedal, gear, vehicle and engine speed, every shift marked and named.
+
+    cycle.json: profile, settings, shifts, totals, energy (schema bondshift/schemas/cycle.schema.json).
+
+    Examples: ``bondshift cycle``, ``bondshift cycle short -c ramp -o out``,
+    ``bondshift cycle --csv drive.csv --start-gear 2 --start-speed 1800 --json``
+    """
+    from .cycle_command import run_cycle_command
+
+    run_cycle_command(profile, controller=controller, csv_file=csv_file, calibration=calibration, out=out,
+                      as_json=as_json, start_gear=start_gear, start_speed=start_speed)
+
+
 @app.command()
 def derive(
     model: Annotated[str, typer.Argument(help="Model name (see `bondshift models`).")],
