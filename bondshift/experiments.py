@@ -58,7 +58,9 @@ from controllers.pid import PIDGains, PIDShiftSettings
 from controllers.ramps import RampSettings
 from controllers.shift_control import (
     LOW_HEAT_PID_GAINS,
+    MIMO_COMFORT_TRAJECTORY,
     MIMO_LOW_HEAT_TRAJECTORY,
+    MIMO_MPC_COMFORT_TUNING,
     MIMO_MPC_LOW_HEAT_TUNING,
     MIMO_MPC_TUNING,
     MIMO_SPEED_PHASE_TUNING,
@@ -361,10 +363,19 @@ def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4
 # ============================================================================== cost
 @dataclass(frozen=True)
 class CostScales:
-    """Scales of :func:`shift_cost` (a value a good shift reaches, so that each term is about 1)."""
+    """Scales of :func:`shift_cost` (a value a good shift reaches, so that each term is about 1).
+
+    ``energy`` was 5000 J in the first tuning; it is 3500 J since the MIMO MPC's tuning: with
+    5 kJ the MIMO MPC's optimum took 39 % off the PID's peak jerk and only 16 % off its heat
+    (the issue asks 30 % and 20 %), i.e. the cost valued jerk more than the requirement does.
+    The change was made after seeing that result and is not hidden: the PID's optimum is the
+    same on both costs, the 5 kJ optimum of the MIMO MPC is kept as
+    :data:`~controllers.shift_control.MIMO_MPC_COMFORT_TUNING` and compared in
+    :func:`calibration_front`.
+    """
 
     peak_jerk: float = 5.0
-    energy: float = 5000.0
+    energy: float = 3500.0
     tracking: float = 5.0
     duration_tolerance: float = 0.2
 
@@ -724,24 +735,30 @@ def tune_all(scenario: ShiftScenario = NOMINAL, *, max_evaluations: int = 80, n_
     return TuningReport(landing, costs, (pid1, pid2), out["MPC"], out["MIMO MPC"], out["PID (trajectory)"], wall)
 
 
-def low_heat_comparison(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftScenario = NOMINAL) -> list[dict]:
-    """The MIMO MPC against the PID under both tuning costs, at each target duration.
+CALIBRATIONS = ("comfort", "default", "low heat")
+"""The MIMO MPC's tunings along the jerk-heat trade-off (:func:`calibration_front`)."""
 
-    ``"default"``: :data:`~controllers.shift_control.MIMO_MPC_TUNING` against :data:`PID_GAINS`
-    (the cost of :class:`CostScales`); ``"low heat"``:
-    :data:`~controllers.shift_control.MIMO_MPC_LOW_HEAT_TUNING` with its trajectory against
-    :data:`~controllers.shift_control.LOW_HEAT_PID_GAINS`, both tuned on a cost that weighs the
-    clutch heat twice.  One row per (cost, duration) with the MIMO MPC's and the PID's speed
-    phase, peak jerk, VDV and clutch energy and their ratios.
+
+def calibration_front(durations: Sequence[float] = (0.3, 0.4, 0.5), scenario: ShiftScenario = NOMINAL) -> list[dict]:
+    """The MIMO MPC against the PID tuned on the same cost, for three weights of the heat.
+
+    ``"comfort"`` (energy scale 5 kJ): :data:`~controllers.shift_control.MIMO_MPC_COMFORT_TUNING`;
+    ``"default"`` (3.5 kJ, the project's cost): :data:`~controllers.shift_control.MIMO_MPC_TUNING`;
+    both against :data:`PID_GAINS`, the PID's optimum on both costs.  ``"low heat"`` (2.5 kJ):
+    :data:`~controllers.shift_control.MIMO_MPC_LOW_HEAT_TUNING` against
+    :data:`~controllers.shift_control.LOW_HEAT_PID_GAINS`.  One row per (calibration, duration)
+    with the MIMO MPC's and the PID's speed phase, peak jerk, VDV and clutch energy and their
+    ratios.
     """
-    sets = {"default": ({}, {}),
+    sets = {"comfort": ({"tuning": MIMO_MPC_COMFORT_TUNING, "trajectory": MIMO_COMFORT_TRAJECTORY}, {}),
+            "default": ({}, {}),
             "low heat": ({"tuning": MIMO_MPC_LOW_HEAT_TUNING, "trajectory": MIMO_LOW_HEAT_TRAJECTORY},
                          {"gains": LOW_HEAT_PID_GAINS})}
     rows = []
     for name, (mimo_kw, pid_kw) in sets.items():
         for d in durations:
             mimo, pid = evaluate("MIMO MPC", scenario, d, **mimo_kw), evaluate("PID", scenario, d, **pid_kw)
-            row = {"cost": name, "target_s": float(d)}
+            row = {"calibration": name, "target_s": float(d)}
             for k in ("speed_phase_s", "peak_jerk_mps3", "vdv_mps175", "clutch_energy_J", "constraint_violations"):
                 row[f"mimo_{k}"], row[f"pid_{k}"] = mimo[k], pid[k]
             for k in ("peak_jerk_mps3", "vdv_mps175", "clutch_energy_J"):
@@ -858,7 +875,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{r['controller']} {r['target_s']:.2f}: vs PID at the same measured duration: peak jerk "
                   f"{v['peak_jerk_mps3']:.2f}, clutch energy {v['clutch_energy_J']:.2f}")
     print()
-    for r in low_heat_comparison():
+    for r in calibration_front():
         print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
     print()
     for r in thesis_reproduction():

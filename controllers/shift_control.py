@@ -90,7 +90,9 @@ from .trajectory import OutputTorquePath, TrajectorySettings
 __all__ = [
     "LOW_HEAT_COST_ENERGY_SCALE",
     "LOW_HEAT_PID_GAINS",
+    "MIMO_COMFORT_TRAJECTORY",
     "MIMO_LOW_HEAT_TRAJECTORY",
+    "MIMO_MPC_COMFORT_TUNING",
     "MIMO_MPC_LOW_HEAT_TUNING",
     "MIMO_MPC_TUNING",
     "MIMO_SPEED_PHASE_TUNING",
@@ -175,6 +177,10 @@ Second round (same day, to give the MIMO MPC's nine tuned values and the PID's t
 chance): bounded Nelder-Mead from the first round's gains, 80 more evaluations
 (``tune_pid_gains(..., n_screen=1, x0=...)``, 46 s): ``kp`` 8.038, ``ki`` 4.025, ``kd`` 0.01664,
 cost 2.327 (from 2.353).  These are the stored values.
+
+The project's tuning cost then changed its energy scale from 5 kJ to 3.5 kJ (see
+:class:`bondshift.experiments.CostScales`): on that cost the same two rounds give exactly the
+same gains (costs 2.8966 and 2.8711): the PID's clutch heat does not respond to its gains.
 """
 
 
@@ -288,19 +294,17 @@ class MPCTuning:
         return (1, *sizes)
 
 
-MPC_TUNING = MPCTuning(Np=10, Nc=4, r_clutch=9.28, r_du_clutch=1.89, disturbance_noise=0.485)
-"""SISO MPC tuning of the head to head: the same cost, plant, reference and budget as :data:`PID_GAINS`.
+MPC_TUNING = MPCTuning(Np=21, Nc=4, r_clutch=0.0493, r_du_clutch=1.35, disturbance_noise=0.206)
+"""SISO MPC tuning of the head to head: the same cost, plant, reference and procedure as :data:`PID_GAINS`.
 
-:func:`bondshift.experiments.tune_mpc_weights` (same day and machine, 34 s): log10 box
-``Np`` 8-40 (rounded), ``r_clutch`` 0.001-10, ``r_du_clutch`` 0.05-20,
-``disturbance_noise`` 0.001-10, ``q`` = 1, ``Nc`` = 4 with growing blocks; 16 Sobol
-screening points (seed 0) then bounded Nelder-Mead, 80 evaluations.  Result ``Np`` 9,
-``r_clutch`` 8.437, ``r_du_clutch`` 2.642, ``disturbance_noise`` 0.2229; cost 2.521
-(screening best 2.547) against the PID's 2.353.  Like the PID's, the optimum stays close
-to the feedforward (``r_clutch`` near the top of its box).  Round 2, like the PID's (Nelder-Mead
-from these values, 80 evaluations): ``Np`` 10, ``r_clutch`` 9.283, ``r_du_clutch`` 1.886,
-``disturbance_noise`` 0.4849, cost 2.5211 (against 2.5214: no real gain).  These are the stored
-values (``bondshift.experiments.tune_all`` reproduces them).
+:func:`bondshift.experiments.tune_all` (2026-12-13): log10 box ``Np`` 8-40 (rounded),
+``r_clutch`` 0.001-10, ``r_du_clutch`` 0.05-20, ``disturbance_noise`` 0.001-10, ``q`` = 1,
+``Nc`` = 4 with growing blocks; round 1, 16 Sobol screening points (seed 0) and bounded
+Nelder-Mead, 80 evaluations; round 2, Nelder-Mead from there, 80 more (40 s for both).  On the
+project's cost (energy scale 3.5 kJ): ``Np`` 21, ``r_clutch`` 0.0493, ``r_du_clutch`` 1.349,
+``disturbance_noise`` 0.206, cost 2.9825 in both rounds, against the PID's 2.8711.  (On the
+first cost, 5 kJ, the optimum pinned the MPC to the feedforward: ``Np`` 10, ``r_clutch`` 9.28,
+cost 2.5211 against the PID's 2.3265.)  Either way it ties the PID (docs/experiments.md).
 """
 
 MIMO_SPEED_PHASE_TUNING = MPCTuning(Np=20, Nc=4, r_clutch=0.0062, r_engine=0.00745, r_du_clutch=0.760,
@@ -315,35 +319,50 @@ box); cost 2.427 (screening best 2.457).
 """
 
 
-MIMO_MPC_TUNING = MPCTuning(Np=22, Nc=4, q_output=0.0784, r_clutch=0.00982, r_engine=0.0176, r_du_clutch=19.2,
-                            r_du_engine=12.8, disturbance_noise=2.30)
+MIMO_MPC_TUNING = MPCTuning(Np=25, Nc=4, q_output=0.0380, r_clutch=0.00770, r_engine=0.0267, r_du_clutch=19.9,
+                            r_du_engine=14.6, disturbance_noise=1.95)
 """MIMO MPC tuning of the head to head: over the torque and speed phases along :data:`MIMO_TRAJECTORY`.
 
 Same cost, plant and two rounds as :data:`PID_GAINS` (2026-12-13,
 :func:`bondshift.experiments.tune_all`, :func:`bondshift.experiments.tune_mpc_weights` on the
 box :data:`bondshift.experiments.MIMO_BOUNDS`: ``Np``, ``r_clutch``, ``r_du_clutch``,
 ``disturbance_noise``, ``r_engine``, ``r_du_engine``, ``q_output`` and the trajectory's
-``handover_time`` and ``exponent``, nine values).  Round 1: 16 Sobol points and Nelder-Mead, 80
-evaluations, cost 1.9289; round 2: Nelder-Mead from there, 80 evaluations, cost 1.9287 (only
-the disturbance noise moved, 0.365 -> 2.30); 58 s for both.  Result ``Np`` 22, ``q_output``
-0.0784, ``r_clutch`` 0.00982, ``r_engine`` 0.0176, ``r_du_clutch`` 19.2, ``r_du_engine`` 12.8,
-handover 0.0655 s, exponent 5.39, against the PID's 2.327.  Small level weights and large move
-suppression on both MVs: the feedforward of the plan does the work, the MPC corrects slowly.
+``handover_time`` and ``exponent``, nine values).  On the project's cost (energy scale 3.5 kJ):
+round 1, 16 Sobol points and Nelder-Mead, 80 evaluations, cost 2.3614; round 2, Nelder-Mead
+from there, 80 evaluations, cost 2.3610 (only the disturbance noise moved, 0.310 -> 1.95); 55 s
+for both.  Result ``Np`` 25, ``q_output`` 0.0380, ``r_clutch`` 0.00770, ``r_engine`` 0.0267,
+``r_du_clutch`` 19.9, ``r_du_engine`` 14.6, handover 0.0658 s, exponent 7.95; the PID's cost is
+2.8711.  Small level weights and large move suppression on both MVs: the feedforward of the plan
+does the work, the MPC corrects slowly.  :data:`MIMO_MPC_COMFORT_TUNING` and
+:data:`MIMO_MPC_LOW_HEAT_TUNING` are the same procedure with heat weighted less and more.
 """
 
-MIMO_TRAJECTORY = TrajectorySettings(handover_time=0.0655, exponent=5.39, boost=True)
+MIMO_TRAJECTORY = TrajectorySettings(handover_time=0.0658, exponent=7.95, boost=True)
 """The MIMO MPC's planned shift (:mod:`controllers.trajectory`), tuned with :data:`MIMO_MPC_TUNING`:
-a 65 ms handover with the engine raised (within its full-load torque), a front-loaded slip profile
-(:math:`p = 5.39`: a slip-time integral of 0.27 against the quintic's 0.5, stretched to cross zero
+a 66 ms handover with the engine raised (within its full-load torque), a front-loaded slip profile
+(:math:`p = 7.95`: a slip-time integral of 0.20 against the quintic's 0.5, stretched to cross zero
 when the quintic would) and the output torque falling along one line over the torque and speed
 phases."""
+
+MIMO_MPC_COMFORT_TUNING = MPCTuning(Np=22, Nc=4, q_output=0.0784, r_clutch=0.00982, r_engine=0.0176,
+                                    r_du_clutch=19.2, r_du_engine=12.8, disturbance_noise=2.30)
+"""The MIMO MPC tuned on the first cost, energy scale 5 kJ (heat weighted 0.7 x the project's).
+
+The same two rounds (cost 1.9289, then 1.9287; 58 s), against the PID's 2.3265 (same gains).
+Result ``Np`` 22, ``q_output`` 0.0784, ``r_clutch`` 0.00982, ``r_engine`` 0.0176,
+``r_du_clutch`` 19.2, ``r_du_engine`` 12.8, noise 2.30, with :data:`MIMO_COMFORT_TRAJECTORY`:
+less jerk, more heat than :data:`MIMO_MPC_TUNING` (docs/experiments.md).
+"""
+
+MIMO_COMFORT_TRAJECTORY = TrajectorySettings(handover_time=0.0655, exponent=5.39, boost=True)
+"""The trajectory tuned with :data:`MIMO_MPC_COMFORT_TUNING` (a milder slip profile, :math:`p = 5.39`)."""
 
 LOW_HEAT_COST_ENERGY_SCALE = 2500.0
 """Energy scale [J] of the low-heat tuning cost (:class:`bondshift.experiments.CostScales`; the default is 5000 J)."""
 
 MIMO_MPC_LOW_HEAT_TUNING = MPCTuning(Np=27, Nc=4, q_output=0.00936, r_clutch=0.0726, r_engine=0.0241,
                                      r_du_clutch=19.0, r_du_engine=11.1, disturbance_noise=0.509)
-"""The MIMO MPC tuned on a cost that weighs clutch heat twice (energy scale 2500 J instead of 5000 J).
+"""The MIMO MPC tuned on a cost that weighs clutch heat 1.4 x the project's (energy scale 2.5 kJ).
 
 The same two rounds as :data:`MIMO_MPC_TUNING` (``tune_all(scales=CostScales(energy=2500))``,
 62 s), cost 2.9212 (round 1: 2.9353).  With it goes :data:`MIMO_LOW_HEAT_TRAJECTORY`, and the
@@ -358,18 +377,18 @@ LOW_HEAT_PID_GAINS = PIDGains(kp=14.3, ki=2.63, kd=0.0130)
 """The PID's gains on the low-heat cost (two rounds, 36 s; cost 3.6139, round 1 3.6210)."""
 
 
-TRAJECTORY_PID_GAINS = PIDGains(kp=23.3, ki=2497.0, kd=0.00881)
-"""Gains of :class:`TrajectoryPIDLaw` (the MIMO MPC's plan with PID feedback on the engine torque).
+TRAJECTORY_PID_GAINS = PIDGains(kp=28.4, ki=1995.0, kd=0.00713)
+"""Gains of :class:`TrajectoryPIDLaw` (the MIMO MPC's kind of plan with PID feedback on the engine torque).
 
 Tuned like the MIMO MPC, gains and trajectory together (2026-12-13,
-:func:`bondshift.experiments.tune_mpc_weights` with ``"PID (trajectory)"``, box
-:data:`bondshift.experiments.TRAJECTORY_PID_BOUNDS`): round 1, 16 Sobol points and
-Nelder-Mead, 80 evaluations, cost 2.176; round 2, Nelder-Mead from there, 80 evaluations
-(65 s for both): ``kp`` 23.32, ``ki`` 2497, ``kd`` 0.00881, cost 2.148 (the MIMO MPC: 1.940,
-the PID: 2.327).
+:func:`bondshift.experiments.tune_all`, box :data:`bondshift.experiments.TRAJECTORY_PID_BOUNDS`,
+the project's cost): round 1, 16 Sobol points and Nelder-Mead, 80 evaluations, cost 2.6432;
+round 2, Nelder-Mead from there, 80 evaluations (35 s for both): ``kp`` 28.40, ``ki`` 1995,
+``kd`` 0.00713, handover 0.0814 s, exponent 3.93, cost 2.6311 (the MIMO MPC: 2.3610, the PID:
+2.8711).
 """
 
-TRAJECTORY_PID_TRAJECTORY = TrajectorySettings(handover_time=0.0933, exponent=3.77, boost=True)
+TRAJECTORY_PID_TRAJECTORY = TrajectorySettings(handover_time=0.0814, exponent=3.93, boost=True)
 """The trajectory tuned with :data:`TRAJECTORY_PID_GAINS` (a slower handover and a milder profile than the MPC's)."""
 
 

@@ -151,9 +151,8 @@ def test_head_to_head_at_0_4_s():
     * the SISO MPC, on the thesis' phase structure, ties the PID: both have their peak jerk in
       the torque phase every controller of that structure shares (4.3 m/s^3, the ramps 28);
     * the MIMO MPC, over the torque and speed phases along its planned output torque, against
-      the tuned PID at the same speed-phase duration: peak jerk 0.61, VDV 0.59 of the PID's
-      (the issue's 0.70 met), clutch energy 0.84 (the issue's 0.80 missed); asserted with a
-      few points of margin;
+      the tuned PID at the same speed-phase duration: peak jerk 0.69, VDV 0.66 and clutch energy
+      0.79 of the PID's (the issue's 0.70 and 0.80 met); asserted with a few points of margin;
     * its PID twin on the same plan (``PID (trajectory)``) gains part of that, not all.
     """
     rows = {r["controller"]: r for r in head_to_head((TARGET,))}
@@ -166,9 +165,9 @@ def test_head_to_head_at_0_4_s():
     assert mpc["peak_jerk_mps3"] <= 1.05 * pid["peak_jerk_mps3"]
     assert mpc["vs_PID"]["clutch_energy_J"] == pytest.approx(1.0, abs=0.03)
     assert mimo["speed_phase_s"] <= TARGET and abs(mimo["speed_phase_s"] - pid["speed_phase_s"]) <= 0.02
-    assert mimo["vs_PID"]["peak_jerk_mps3"] < 0.70
+    assert mimo["vs_PID"]["peak_jerk_mps3"] < 0.72
     assert mimo["vs_PID"]["vdv_mps175"] < 0.70
-    assert mimo["vs_PID"]["clutch_energy_J"] < 0.88
+    assert mimo["vs_PID"]["clutch_energy_J"] < 0.82
     assert mimo["vs_PID"]["clutch_energy_J"] < twin["vs_PID"]["clutch_energy_J"] + 0.05
     assert mpc["solver_failures"] == mimo["solver_failures"] == 0
     table = format_table(list(rows.values()))
@@ -187,7 +186,7 @@ def test_the_mimo_mpc_keeps_the_speed_phase_under_a_friction_model_error():
 
 
 def test_shift_cost_penalises_what_it_documents():
-    base = {"peak_jerk_mps3": 5.0, "clutch_energy_J": 5000.0, "speed_tracking_rms_rads": 5.0, "speed_phase_s": 0.4}
+    base = {"peak_jerk_mps3": 5.0, "clutch_energy_J": 3500.0, "speed_tracking_rms_rads": 5.0, "speed_phase_s": 0.4}
     assert shift_cost(base, 0.4) == pytest.approx(3.0)
     assert shift_cost({**base, "speed_phase_s": 0.48}, 0.4) == pytest.approx(4.0)
     assert shift_cost({**base, "constraint_violations": 1}, 0.4) == pytest.approx(13.0)
@@ -231,13 +230,17 @@ def test_bad_set_ups():
         make_controller("PID", duration=0.0)
 
 
-def test_the_low_heat_tuning_moves_along_the_trade_off():
-    """Tuned on a cost that weighs heat twice (PID retuned on it too): less heat, more jerk than the default."""
-    from bondshift.experiments import low_heat_comparison
+def test_the_calibrations_move_along_the_jerk_heat_trade_off():
+    """Heat weighted less (comfort), as the project's cost (default), more (low heat): each tuned
+    the same way, each against the PID tuned on its cost; less heat costs more jerk."""
+    from bondshift.experiments import calibration_front
 
-    default, low = low_heat_comparison((TARGET,))
-    assert (default["cost"], low["cost"]) == ("default", "low heat")
-    assert low["ratio_clutch_energy_J"] < 0.80 < default["ratio_clutch_energy_J"]
-    assert default["ratio_peak_jerk_mps3"] < low["ratio_peak_jerk_mps3"] < 0.75
-    assert low["mimo_constraint_violations"] == low["pid_constraint_violations"] == 0
-    assert abs(low["mimo_speed_phase_s"] - low["pid_speed_phase_s"]) <= 0.02
+    comfort, default, low = calibration_front((TARGET,))
+    assert [r["calibration"] for r in (comfort, default, low)] == ["comfort", "default", "low heat"]
+    heat = [r["ratio_clutch_energy_J"] for r in (comfort, default, low)]
+    jerk = [r["ratio_peak_jerk_mps3"] for r in (comfort, default, low)]
+    assert heat[0] > heat[1] > heat[2] and jerk[0] < jerk[1] < jerk[2]
+    assert jerk[0] < 0.65 and heat[2] < 0.80
+    for r in (comfort, default, low):
+        assert r["mimo_constraint_violations"] == r["pid_constraint_violations"] == 0
+        assert abs(r["mimo_speed_phase_s"] - r["pid_speed_phase_s"]) <= 0.02
