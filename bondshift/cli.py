@@ -194,8 +194,9 @@ def cycle(
     ] = None,
     calibration: Annotated[
         str | None,
-        typer.Option("--calibration", help="Not supported by the cycle (its shift controllers run at their default "
-                     "settings): refused with an error, never ignored."),
+        typer.Option("--calibration", help="Calibration file of a sweep (.toml or .json): every shift of the cycle "
+                     "runs with the settings it names for the controller on that gear pair, the others at the "
+                     "defaults; cycle.json lists the calibrated shifts."),
     ] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[

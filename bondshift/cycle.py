@@ -44,6 +44,7 @@ Every error is a :class:`CycleError` (a ``ValueError``) naming the field and wha
 from __future__ import annotations
 
 import csv
+import dataclasses
 import itertools
 import math
 import time
@@ -382,6 +383,8 @@ class ShiftRecord:
         Phases the controller ended on their timeout.
     metrics
         :func:`simulator.metrics.compute_metrics` over the shift's window (filled by :func:`run_cycle`).
+    calibrated
+        The controller ran with a calibration's settings for this gear pair (``run_cycle(calibration=...)``).
     """
 
     index: int
@@ -398,6 +401,7 @@ class ShiftRecord:
     completed: bool = False
     timeouts: int = 0
     metrics: dict = field(default_factory=dict, repr=False)
+    calibrated: bool = False
 
     def phases(self, t_end: float) -> list[tuple[str, float, float]]:
         """``(phase, start, end)`` of the shift (DONE left out)."""
@@ -459,10 +463,11 @@ class CycleSupervisor:
 
     def __init__(self, profile: PedalProfile, controller: str, settings: CycleSettings,
                  schedule: ShiftSchedule | None = None, params: PowertrainParameters = DEFAULT_POWERTRAIN,
-                 elements: Sequence[str] = ()):
+                 elements: Sequence[str] = (), calibration=None):
         if controller not in CONTROLLER_KINDS:
             raise CycleError(f"unknown shift controller {controller!r}; controllers are {list(CONTROLLER_KINDS)}")
         self.profile, self.kind, self.s = profile, controller, settings
+        self.calibration = calibration
         self.schedule = schedule or default_schedule(params.gearbox)
         self.params = params
         self.elements = tuple(elements)
@@ -535,21 +540,37 @@ class CycleSupervisor:
         try:
             plan = self._plan(to_gear, torque, v, grade)
             inputs = {"pedal": pedal, "grade": grade}
+            calibrated = self._calibrated(to_gear)
             if self.kind == "pid":
                 from controllers.pid import PIDShiftSettings
 
-                ctl = pid_for_plan(plan, inputs=inputs, dt=self.s.dt, settings=PIDShiftSettings(t_start=t))
+                shift = dataclasses.replace(calibrated.get("settings", PIDShiftSettings()), t_start=t)
+                ctl = pid_for_plan(plan, inputs=inputs, dt=self.s.dt, gains=calibrated.get("gains"), settings=shift)
             else:
                 from controllers.ramps import RampSettings
 
-                ctl = ramp_for_plan(plan, inputs=inputs, settings=RampSettings(t_start=t))
+                shift = dataclasses.replace(calibrated.get("settings", RampSettings()), t_start=t)
+                ctl = ramp_for_plan(plan, inputs=inputs, settings=shift)
         except ValueError as exc:
             if not self.refused or self.refused[-1][1:3] != (self.gear, to_gear):
                 self.refused.append((t, self.gear, to_gear, str(exc)))
             return
         self._active = ShiftRecord(len(self.records) + 1, self.gear, to_gear, plan.shift_type.value, t, pedal,
-                                   torque, float(meas.signals["f(engine)"]) / rpm(1.0), 3.6 * v, ctl)
+                                   torque, float(meas.signals["f(engine)"]) / rpm(1.0), 3.6 * v, ctl,
+                                   calibrated=bool(calibrated))
         self.records.append(self._active)
+
+    def _calibrated(self, to_gear: str) -> dict:
+        """The calibration's settings of this controller for the shift from the present gear (``{}``: defaults).
+
+        :meth:`bondshift.calibration.Calibration.settings_for` (keyed by the gear pair) as the
+        keyword arguments of the controller's factory (``gains``, ``settings``); a shift the
+        calibration does not name, or names for another controller only, runs at the defaults.
+        """
+        if self.calibration is None:
+            return {}
+        entry = self.calibration.settings_for(self.gear, to_gear, self.kind)
+        return {} if entry is None else entry.to_kwargs()
 
     def _plan(self, to_gear: str, torque: float, v: float, grade: float):
         p = self.params
@@ -648,7 +669,8 @@ class CycleResult:
 
 def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "pid", *,
               settings: CycleSettings | None = None, schedule: ShiftSchedule | None = None,
-              params: PowertrainParameters = DEFAULT_POWERTRAIN, duration: float | None = None) -> CycleResult:
+              params: PowertrainParameters = DEFAULT_POWERTRAIN, duration: float | None = None,
+              calibration=None) -> CycleResult:
     """Simulate a drive cycle: ``profile`` driven through the full powertrain, shifts by ``controller``.
 
     Parameters
@@ -668,6 +690,10 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
         Powertrain parameters.
     duration
         Simulated time [s]; default the profile's.
+    calibration
+        A :class:`bondshift.calibration.Calibration` (``bondshift sweep``'s output): each shift runs
+        with the settings it names for ``controller`` on that gear pair; shifts it does not
+        name run at the defaults.
 
     Returns
     -------
@@ -692,7 +718,7 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
     if not (duration > 0 and abs(n - round(n)) < 1e-9):
         raise CycleError(f"duration {duration} s must be positive and a whole number of dt = {settings.dt} s")
     plant = build_plant(settings.friction, params, 1.0, CYCLE_ATOL)
-    supervisor = CycleSupervisor(prof, controller, settings, schedule, params, plant.elements)
+    supervisor = CycleSupervisor(prof, controller, settings, schedule, params, plant.elements, calibration)
     p0, g0 = prof.pedal_at(0.0), prof.grade_at(0.0)
     storage = steady_state(plant, settings.start_gear, settings.start_engine_speed_rpm, p0, g0, params)
     capacity = gear_capacities(plant, settings.start_gear)

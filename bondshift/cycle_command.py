@@ -16,8 +16,10 @@ the files written; with ``--json`` the ``cycle.json`` document and nothing else 
 A spinner goes to stderr while the cycle runs when stderr is a terminal and ``--json`` is off
 (``run_cycle`` reports no progress, so it shows the elapsed time, not a fraction done).
 
-``--calibration`` is refused (:func:`check_calibration`): ``run_cycle`` builds the controller
-of every shift at its default settings and has no way to take settings per shift.
+``--calibration FILE`` (a sweep's calibration, :func:`bondshift.calibration.load_calibration`)
+gives every shift of the cycle the settings the file names for the cycle's controller on that
+gear pair (:func:`load_cycle_calibration`); the shifts it does not name run at the defaults, and
+``cycle.json`` says which shifts were calibrated.
 """
 
 from __future__ import annotations
@@ -49,11 +51,11 @@ __all__ = [
     "CycleRun",
     "CycleSchemaError",
     "ResolvedProfile",
-    "check_calibration",
     "check_controller",
     "cycle_document",
     "cycle_figure",
     "cycle_status",
+    "load_cycle_calibration",
     "load_cycle_schema",
     "read_cycle",
     "resolve_profile",
@@ -201,23 +203,28 @@ def check_controller(name: str) -> str:
                      f"for every shift type{hint}")
 
 
-def check_calibration(calibration: str | None) -> None:
-    """Refuse ``--calibration``: a drive cycle cannot apply per-shift settings.
-
-    :func:`bondshift.cycle.run_cycle` (through :class:`bondshift.cycle.CycleSupervisor`)
-    builds the PID or ramp controller of every shift at its default settings and takes no
-    settings, so a calibration could only be ignored, which it must not be.
+def load_cycle_calibration(calibration: str | None, controller: str):
+    """``--calibration FILE`` for a cycle run by ``controller``, or None without one.
 
     Raises
     ------
+    bondshift.calibration.CalibrationError
+        For a file that cannot be read or checked (the message names it and the key).
     bondshift.cycle.CycleError
-        When a calibration file is given (the message says what is supported).
+        When the file calibrates no shift for ``controller`` (it would change nothing: the
+        message lists what it does calibrate).
     """
-    if calibration is not None:
-        raise CycleError(f"--calibration {calibration} is not supported by cycle: the drive cycle runs every shift's "
-                         f"{'/'.join(CONTROLLER_KINDS)} controller at its default settings (bondshift.cycle.run_cycle "
-                         "takes no per-shift settings); drop --calibration, or apply the calibration to one shift "
-                         "with bondshift simulate -c pid --calibration FILE")
+    if calibration is None:
+        return None
+    from .calibration import load_calibration
+
+    cal = load_calibration(calibration)
+    mine = [f"{a}-{b}" for (a, b), entry in cal.shifts.items() if controller in entry.controllers]
+    if not mine:
+        have = ", ".join(f"{a}-{b} ({'/'.join(e.controllers)})" for (a, b), e in cal.shifts.items()) or "nothing"
+        raise CycleError(f"--calibration {calibration} has no {controller} settings for any shift (it calibrates "
+                         f"{have}); run the cycle with one of those controllers, or sweep the {controller}")
+    return cal
 
 
 @dataclass(frozen=True)
@@ -281,7 +288,7 @@ def _shift_entry(row: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def cycle_document(result: CycleResult, *, source: str = "built-in", file: str | None = None,
-                   run_wall_time_s: float | None = None) -> dict[str, Any]:
+                   run_wall_time_s: float | None = None, calibration=None) -> dict[str, Any]:
     """The ``cycle.json`` document of a cycle (plain JSON data, valid against the schema).
 
     Parameters
@@ -294,6 +301,9 @@ def cycle_document(result: CycleResult, *, source: str = "built-in", file: str |
         The CSV file as given.
     run_wall_time_s : float, optional
         Wall time of ``run_cycle`` as a whole [s]; default the simulation's.
+    calibration : bondshift.calibration.Calibration, optional
+        The calibration the cycle ran with: the document's ``calibration`` names its file, the
+        gear pairs it calibrates for the cycle's controller and the shifts that used it.
 
     Returns
     -------
@@ -336,6 +346,11 @@ def cycle_document(result: CycleResult, *, source: str = "built-in", file: str |
             "run_wall_time_s": float(result.wall_time_s if run_wall_time_s is None else run_wall_time_s),
         },
         "energy": {k: _finite(v) if not isinstance(v, dict) else v for k, v in energy.items()},
+        "calibration": None if calibration is None else {
+            "file": calibration.path or None,
+            "gear_pairs": sorted(f"{a}-{b}" for (a, b), e in calibration.shifts.items()
+                                 if result.controller in e.controllers),
+            "calibrated_shifts": [r.index for r in result.records if r.calibrated]},
     }
     validate_cycle(document)
     return document
@@ -506,7 +521,7 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
     csv_file : str, optional
         ``--csv FILE`` (``time_s,pedal[,grade_rad]``).
     calibration : str, optional
-        ``--calibration FILE``: refused (:func:`check_calibration`).
+        ``--calibration FILE``: the sweep's settings per gear pair (:func:`load_cycle_calibration`).
     out : path-like
         Output folder.
     as_json : bool
@@ -524,7 +539,7 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
     Raises
     ------
     bondshift.cycle.CycleError
-        For a controller a cycle cannot run, ``--calibration``, PROFILE together with
+        For a controller a cycle cannot run, a calibration without its settings, PROFILE together with
         ``--csv``, a bad start, or a run that fails.
     bondshift.cycle.ProfileError
         For an unknown profile or a bad CSV file.
@@ -535,8 +550,8 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
         import typer
 
         echo = typer.echo
-    check_calibration(calibration)
     check_controller(controller)
+    cal = load_cycle_calibration(calibration, controller)
     chosen = resolve_profile(profile, csv_file)
     start = dict(chosen.start)
     if start_gear is not None:
@@ -548,10 +563,11 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
     with cycle_status(f"simulating the {prof.name} cycle ({prof.duration:g} s) with the {controller}",
                       enabled=False if as_json else None) as status:
         t0 = time.perf_counter()
-        result = run_cycle(prof, controller, settings=settings)
+        result = run_cycle(prof, controller, settings=settings, calibration=cal)
         run_wall = time.perf_counter() - t0
         status("writing files")
-        document = cycle_document(result, source=chosen.source, file=chosen.file, run_wall_time_s=run_wall)
+        document = cycle_document(result, source=chosen.source, file=chosen.file, run_wall_time_s=run_wall,
+                                  calibration=cal)
         files = write_cycle_files(result, document, out)
     if as_json:
         echo(json.dumps(document, indent=2, allow_nan=False))

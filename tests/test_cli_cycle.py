@@ -235,6 +235,40 @@ def test_schema_is_package_data_and_names_its_shape():
 
 
 # ----------------------------------------------------------------------------- errors
+def ramp_only_calibration(tmp_path: Path) -> str:
+    path = tmp_path / "ramp.toml"
+    path.write_text('version = 1\n[shifts."3-4"]\ncontroller = "ramp"\n[shifts."3-4".settings]\nt_speed = 0.4\n',
+                    encoding="utf-8")
+    return str(path)
+
+
+def test_a_calibration_reaches_the_shifts_it_names(tmp_path, capsys):
+    """A sweep's calibration for 1-2 (PID gains and a speed-phase time): the cycle's 1 -> 2 shift runs
+    with exactly those settings, the others at the defaults, and cycle.json says which."""
+    from bondshift.calibration import load_calibration
+    from bondshift.cycle import run_cycle
+    from controllers.pid import DEFAULT_GAINS
+
+    cal_file = tmp_path / "cal.toml"
+    cal_file.write_text('version = 1\n[shifts."1-2"]\ncontroller = "pid"\n[shifts."1-2".settings]\n'
+                        'kp = 11.0\nki = 77.0\nspeed_time = 0.55\n', encoding="utf-8")
+    code, stdout, _ = run_main(capsys, "cycle", "short", "--calibration", str(cal_file), "-o", str(tmp_path / "o"),
+                               "--json")
+    assert code == 0
+    doc = json.loads(stdout)
+    ups = [s["index"] for s in doc["shifts"] if s["shift"] == "1->2"]
+    assert ups and doc["calibration"] == {"file": str(cal_file), "gear_pairs": ["1-2"], "calibrated_shifts": ups}
+    validate_cycle(doc)
+    result = run_cycle("short", "pid", calibration=load_calibration(cal_file))
+    for rec in result.records:
+        gains, s = rec.controller.speed.gains, rec.controller.s
+        if (rec.from_gear, rec.to_gear) == ("1", "2"):
+            assert rec.calibrated and (gains.kp, gains.ki, s.speed_time) == (11.0, 77.0, 0.55)
+            assert s.t_start == pytest.approx(rec.start)  # the shift still starts when the schedule says
+        else:
+            assert not rec.calibrated and gains == DEFAULT_GAINS
+
+
 def bad_csv(tmp_path: Path, text: str) -> str:
     path = tmp_path / "bad.csv"
     path.write_text(text, encoding="utf-8")
@@ -248,8 +282,10 @@ BAD = [
      r"CycleError: unknown cycle controller 'mpc'; a drive cycle runs pid or ramp .*bondshift simulate -c mpc"),
     ("unknown controller", lambda d: ["cycle", "short", "--controller", "fuzzy"],
      r"unknown cycle controller 'fuzzy'; a drive cycle runs pid or ramp for every shift type$"),
-    ("calibration", lambda d: ["cycle", "short", "--calibration", str(d / "cal.toml")],
-     r"--calibration .*cal\.toml is not supported by cycle: .*default settings.*simulate -c pid --calibration"),
+    ("missing calibration", lambda d: ["cycle", "short", "--calibration", str(d / "cal.toml")],
+     r"CalibrationError: calibration file '.*cal\.toml' does not exist"),
+    ("calibration of another controller", lambda d: ["cycle", "short", "--calibration", ramp_only_calibration(d)],
+     r"--calibration .*ramp\.toml has no pid settings for any shift \(it calibrates 3-4 \(ramp\)\)"),
     ("profile and --csv", lambda d: ["cycle", "short", "--csv", bad_csv(d, "time_s,pedal\n0,0\n1,0\n")],
      r"give a built-in PROFILE \(thesis, short\) or --csv FILE, not both"),
     ("missing CSV", lambda d: ["cycle", "--csv", str(d / "none.csv")], r"profile file '.*none\.csv' does not exist"),
