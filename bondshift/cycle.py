@@ -667,10 +667,26 @@ class CycleResult:
         return format_shift_table(self.shifts, markdown=markdown)
 
 
+def _reporting(controller, progress, duration: float, dt: float):
+    """``controller`` that also calls ``progress(t, duration)`` every 0.1 s of simulated time."""
+    if progress is None:
+        return controller
+    every = max(1, round(0.1 / dt))
+    count = [0]
+
+    def step(meas):
+        if count[0] % every == 0:
+            progress(float(meas.time), duration)
+        count[0] += 1
+        return controller(meas)
+
+    return step
+
+
 def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "pid", *,
               settings: CycleSettings | None = None, schedule: ShiftSchedule | None = None,
               params: PowertrainParameters = DEFAULT_POWERTRAIN, duration: float | None = None,
-              calibration=None) -> CycleResult:
+              calibration=None, progress=None) -> CycleResult:
     """Simulate a drive cycle: ``profile`` driven through the full powertrain, shifts by ``controller``.
 
     Parameters
@@ -694,6 +710,8 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
         A :class:`bondshift.calibration.Calibration` (``bondshift sweep``'s output): each shift runs
         with the settings it names for ``controller`` on that gear pair; shifts it does not
         name run at the defaults.
+    progress
+        ``progress(t, duration)`` [s], called every 0.1 s of simulated time (a progress bar).
 
     Returns
     -------
@@ -726,7 +744,8 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
     sim = HybridSimulator(plant, dt=settings.dt, actuators=actuators)
     t0 = time.perf_counter()
     try:
-        raw = sim.run(duration, storage, _locked_elements(settings.start_gear), supervisor,
+        raw = sim.run(duration, storage, _locked_elements(settings.start_gear), _reporting(supervisor, progress,
+                                                                                       duration, settings.dt),
                       initial_capacity=capacity, initial_inputs={"pedal": p0, "grade": g0})
     except RuntimeError as exc:
         t, _ = supervisor.gear_trace[-1] if supervisor.gear_trace else (0.0, "")

@@ -462,8 +462,9 @@ def write_cycle_files(result: CycleResult, document: Mapping[str, Any], out_dir:
 
 # ================================================================================ the command
 @contextmanager
-def cycle_status(description: str, *, enabled: bool | None = None) -> Iterator[Callable[[str], None]]:
-    """A spinner with ``description`` and the elapsed time on stderr while the block runs.
+def cycle_status(description: str, *, enabled: bool | None = None, total: float | None = None
+                 ) -> Iterator[Callable[..., None]]:
+    """A progress bar (simulated seconds of ``total``) or a spinner, with the elapsed time, on stderr.
 
     Parameters
     ----------
@@ -471,30 +472,36 @@ def cycle_status(description: str, *, enabled: bool | None = None) -> Iterator[C
         What is running.
     enabled : bool, optional
         Show it; default when stderr is a terminal (:func:`bondshift.progress.is_terminal`).
+    total : float, optional
+        Simulated time of the run [s]: a bar with the simulated time done; None: a spinner.
 
     Yields
     ------
     callable
-        ``update(description)``: what is running now (does nothing when the spinner is off).
+        ``update(description=None, completed=None)``: what is running now and, with a total,
+        how many simulated seconds are done (does nothing when the display is off).
     """
     from .progress import is_terminal
 
     if not (is_terminal() if enabled is None else enabled):
-        yield lambda _description: None
+        yield lambda description=None, completed=None: None
         return
     from rich.console import Console
-    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-    bar = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                   console=Console(stderr=True), transient=False)
-    task = bar.add_task(description, total=None)
+    columns = [SpinnerColumn(), TextColumn("{task.description}")]
+    if total is not None:
+        columns += [BarColumn(), TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated")]
+    bar = Progress(*columns, TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+    task = bar.add_task(description, total=total)
 
-    def update(text: str) -> None:
-        bar.update(task, description=text)
+    def update(description: str | None = None, completed: float | None = None) -> None:
+        bar.update(task, **({} if description is None else {"description": description}),
+                   **({} if completed is None else {"completed": completed}))
 
     with bar:
         yield update
-        bar.update(task, description=f"{description}: done", total=1, completed=1)
+        bar.update(task, description=f"{description}: done", total=total or 1, completed=total or 1)
 
 
 @dataclass(frozen=True)
@@ -560,10 +567,11 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
         start["start_engine_speed_rpm"] = float(start_speed)
     settings = CycleSettings(**start)
     prof = chosen.profile
-    with cycle_status(f"simulating the {prof.name} cycle ({prof.duration:g} s) with the {controller}",
-                      enabled=False if as_json else None) as status:
+    with cycle_status(f"simulating the {prof.name} cycle with the {controller}",
+                      enabled=False if as_json else None, total=prof.duration) as status:
         t0 = time.perf_counter()
-        result = run_cycle(prof, controller, settings=settings, calibration=cal)
+        result = run_cycle(prof, controller, settings=settings, calibration=cal,
+                           progress=lambda t, _total: status(completed=t))
         run_wall = time.perf_counter() - t0
         status("writing files")
         document = cycle_document(result, source=chosen.source, file=chosen.file, run_wall_time_s=run_wall,

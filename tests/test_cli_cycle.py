@@ -342,6 +342,17 @@ def test_help_lists_the_profiles_and_controllers(capsys):
     assert "Examples: ``bondshift cycle``" in text
 
 
+def test_run_cycle_reports_its_progress_in_simulated_time():
+    from bondshift.cycle import run_cycle
+
+    seen = []
+    result = run_cycle("short", "ramp", duration=1.0, progress=lambda t, total: seen.append((t, total)))
+    times = [t for t, _ in seen]
+    assert {total for _, total in seen} == {1.0} and times == sorted(times)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(0.9) and len(times) == 10
+    assert result.results.time[-1] == pytest.approx(1.0, abs=0.011)
+
+
 def test_spinner_on_a_terminal_only_and_never_with_json(tmp_path, capsys, monkeypatch):
     with cycle_status("simulating x", enabled=True) as status:
         status("writing files")
@@ -353,7 +364,8 @@ def test_spinner_on_a_terminal_only_and_never_with_json(tmp_path, capsys, monkey
     f = tmp_path / "cruise.csv"
     f.write_text("time_s,pedal\n0,0.2\n0.5,0.2\n")
     code, stdout, stderr = run_main(capsys, "cycle", "--csv", str(f), "-c", "ramp", "-o", str(tmp_path / "a"))
-    assert code == 0 and "simulating the cruise.csv cycle (0.5 s) with the ramp" in stderr
+    assert code == 0 and "simulating the cruise.csv cycle with the ramp" in stderr
+    assert "0.5/0.5 s simulated" in stderr  # the bar counts simulated seconds
     assert "simulating" not in stdout
     code, stdout, stderr = run_main(capsys, "cycle", "--csv", str(f), "-c", "ramp", "--json", "-o",
                                     str(tmp_path / "b"))
