@@ -18,7 +18,8 @@ import typer
 __all__ = ["calibrate_command", "pareto_command", "sweep_app", "sweep_command"]
 
 sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Pareto front, calibration.",
-                        no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+                        no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
+                        rich_markup_mode=None)
 
 _OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, written as runs finish).")
 _OBJ = typer.Option("--objectives", help="Comma-separated objectives (default: those of the sweep's spec).")

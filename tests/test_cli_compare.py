@@ -212,3 +212,12 @@ def test_progress_bar_counts_controllers(capsys):
         report("ramp", 0, 2)
     assert fallback == [("ramp", 0, 2)]
     assert capsys.readouterr() == ("", "")
+
+
+def test_help_shows_the_units_in_brackets(capsys):
+    """Help texts are plain text: ``[rpm]``, ``[s]``, ``[N m]`` are units, not markup a renderer may eat."""
+    code, out, _ = run_main(capsys, "simulate", "--help")
+    text = " ".join(out.split())
+    assert code == 0
+    for unit in ("shift [rpm]", "shift [N m]", "time [s]"):
+        assert unit in text, unit
