@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import typer.main
+from cli_helpers import png_size, run_main
 
 from bondshift.cli import app, main
 from bondshift.progress import controller_progress
@@ -23,19 +24,6 @@ from bondshift.schema import read_metrics, validate_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "scenario-3-4.toml"
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def png_size(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC, f"{path.name} is not a PNG"
-    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-
-
-def run_main(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,8 @@ and a few times with the ramp (fast), including a CSV copy of the profile.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import csv
-import io
 import json
 import re
 import subprocess
@@ -19,8 +17,8 @@ from pathlib import Path
 
 import matplotlib.image
 import pytest
+from cli_helpers import png_size, run_main, run_quiet
 
-from bondshift.cli import main
 from bondshift.cycle import PROFILES
 from bondshift.cycle_command import (
     SHIFT_COLUMNS,
@@ -33,28 +31,7 @@ from bondshift.cycle_command import (
 )
 from bondshift.plots import CYCLE_FIGSIZE, DPI
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FILES = ["cycle.json", "cycle_overview.png", "cycle_overview.svg", "cycle_shifts.csv"]
-
-
-def png_size(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC, f"{path.name} is not a PNG"
-    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-
-
-def run_main(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def run_quiet(*args: str) -> tuple[int, str, str]:
-    """``main`` with stdout and stderr captured, for module-scoped fixtures (no capsys there)."""
-    stdout, stderr = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-        code = main(list(args))
-    return code, stdout.getvalue(), stderr.getvalue()
 
 
 def short_profile_csv(path: Path) -> Path:
