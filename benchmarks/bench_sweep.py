@@ -4,10 +4,11 @@ Workload: a grid of ``--runs`` power-on upshifts (default 24: 3 -> 4 and 2 -> 3,
 engine torques, four ramp speed-phase times), ``duration`` 3 s, dt 10 ms, ramp
 controller, written to a Parquet dataset in a temporary folder as ``bondshift sweep`` does.
 
-Each executor runs the same grid into a fresh folder.  Not timed: starting the cluster and
-the warm-up (:func:`bondshift.sweep.warm_up`: every worker process builds the plant and
-compiles the modes of each shift once).  Timed: from submitting the first batch to the
-last Parquet part on disk (``SweepSummary.wall_time_s``), i.e. simulation, metrics,
+Each executor runs the same grid into a fresh folder, the three taking turns for
+``--repeats`` rounds (the best is reported, and the median of the rounds' ratios).  Not
+timed: starting the cluster and the warm-up (:func:`bondshift.sweep.warm_up`: every worker
+process builds the plant and compiles the modes of each shift once).  Timed: from
+submitting the first task to the last Parquet part on disk (``SweepSummary.wall_time_s``), i.e. simulation, metrics,
 transfer of the rows to the client and the Parquet writes.  The rows of every executor are
 checked to be identical to the serial ones (metrics, status).
 
@@ -17,14 +18,16 @@ simulating all of it.  On a shared or virtualised 2-core machine this is well be
 (the two cores slow each other down), and the Dask ratio cannot beat it.
 
 Target (issue 8): 2 workers at least 1.7x the serial throughput on this 2-core machine.
-Reported as PASS/FAIL, never asserted.  The load average is printed before and after: the
-figures mean something only on a quiet machine (load well below 1 before the start).
+Reported as PASS/FAIL, never asserted.  The load average is printed before and after, and
+the CPU time other processes took meanwhile (the machine's busy time less this process and
+its children's): the figures mean something only when that is close to zero.
 
-``--breakdown`` adds where the CPU goes with 2 workers (``psutil``: the CPU time of the runs,
-``cpu_time_s`` of the rows, the rest of the worker processes, and this process, which holds
-the client, the scheduler and the nannies), with :data:`bondshift.sweep.DASK_CONFIG` and with Dask's default settings.
-That is robust to other load, unlike the throughput, and is how the Dask overhead was found:
-the defaults' profiler, event-loop ticks and memory polls cost about 0.2 cores on 2.
+``--breakdown`` adds where the CPU goes with 2 workers (``psutil``: the CPU time of the
+runs, ``cpu_time_s`` of the rows, the rest of the worker processes, and this process, which
+holds the client, the scheduler and the nannies), with :data:`bondshift.sweep.DASK_CONFIG`
+and with Dask's default settings.  That is less sensitive to other load than the
+throughput, and is how the Dask overhead was found: with the defaults the profiler,
+event-loop ticks and memory polls cost about a tenth of a core per worker.
 
 Usage: ``python -m benchmarks.bench_sweep [--runs N] [--duration S] [--repeats R] [--breakdown]``
 """
@@ -62,19 +65,28 @@ def _rows(out: Path):
     return df[cols].sort_values("run_id").reset_index(drop=True)
 
 
-def measure(executor: str, workers: int | None, the_spec, repeats: int, tmp: Path):
-    """Best-of-``repeats`` throughput [runs/s] and the rows of the last repeat."""
+EXECUTORS = (("serial", None), ("dask", 1), ("dask", 2))
+
+
+def measure(the_spec, repeats: int, tmp: Path) -> tuple[dict, dict]:
+    """Throughputs [runs/s] of each executor over ``repeats`` rounds, and the rows of each's last round.
+
+    The executors take turns within a round (serial, x1, x2, then again), so that load from
+    elsewhere that comes and goes falls on all of them alike rather than on one phase.
+    """
     from bondshift.sweep import run_sweep
 
-    rates, rows = [], None
+    rates: dict = {e: [] for e in EXECUTORS}
+    rows: dict = {}
     for r in range(repeats):
-        out = tmp / f"{executor}-{workers}-{r}"
-        s = run_sweep(the_spec, out, executor=executor, n_workers=workers)
-        if s.failed:
-            raise RuntimeError(f"{s.failed} runs failed in the benchmark grid")
-        rates.append(s.throughput)
-        rows = _rows(out)
-    return max(rates), statistics.median(rates), rows
+        for executor, workers in EXECUTORS:
+            out = tmp / f"{executor}-{workers}-{r}"
+            s = run_sweep(the_spec, out, executor=executor, n_workers=workers)
+            if s.failed:
+                raise RuntimeError(f"{s.failed} runs failed in the benchmark grid")
+            rates[executor, workers].append(s.throughput)
+            rows[executor, workers] = _rows(out)
+    return rates, rows
 
 
 def _half(runs, barrier, queue) -> None:
@@ -156,37 +168,61 @@ def _load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def _busy() -> tuple[float, float, float]:
+    """(wall, CPU seconds of the whole machine, CPU seconds of this process and its finished children)."""
+    import time
+
+    import psutil
+
+    m, p = psutil.cpu_times(), psutil.Process().cpu_times()
+    machine = m.user + m.nice + m.system + getattr(m, "irq", 0.0) + getattr(m, "softirq", 0.0)
+    return time.perf_counter(), machine, p.user + p.system + p.children_user + p.children_system
+
+
+def _others(start: tuple[float, float, float]) -> str:
+    """How busy the machine was with other processes since ``start`` (what makes the figures noisy)."""
+    end = _busy()
+    wall, machine, mine = (b - a for a, b in zip(start, end, strict=True))
+    other = max(0.0, machine - mine)
+    return f"other processes used {other:.1f} CPU-s in {wall:.0f} s ({100 * other / (wall * os.cpu_count()):.0f} % " \
+           f"of the machine)"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=24, help="Grid size (rounded to a multiple of 6).")
     ap.add_argument("--duration", type=float, default=3.0, help="Simulated time of each run [s].")
-    ap.add_argument("--repeats", type=int, default=2, help="Repeats of each executor (best is reported).")
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="Rounds of serial, x1, x2 in turn (best and median reported).")
     ap.add_argument("--breakdown", action="store_true", help="Also show where the CPU goes with 2 workers.")
     args = ap.parse_args(argv)
     the_spec = spec(args.runs, args.duration)
     n = len(the_spec.runs())
     print(f"sweep throughput: {n} runs of {args.duration:g} s (ramp, 3->4 and 2->3), {os.cpu_count()} cores, "
           f"best of {args.repeats}; before: {_load()}")
+    start = _busy()
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as d:
         tmp = Path(d)
-        serial, serial_med, ref = measure("serial", None, the_spec, args.repeats, tmp)
-        print(f"  {'serial':18s} {serial:7.2f} runs/s (median {serial_med:.2f})")
-        results = {}
+        rates, rows = measure(the_spec, args.repeats, tmp)
+        serial = max(rates["serial", None])
+        print(f"  {'serial':18s} {serial:7.2f} runs/s (median {statistics.median(rates['serial', None]):.2f})")
         for w in (1, 2):
-            best, med, rows = measure("dask", w, the_spec, args.repeats, tmp)
-            same = rows.equals(ref)
-            results[w] = best
-            print(f"  {f'LocalCluster x{w}':18s} {best:7.2f} runs/s (median {med:.2f})  {best / serial:5.2f}x serial"
-                  f"  rows identical to serial: {'yes' if same else 'NO'}")
+            r = rates["dask", w]
+            same = rows["dask", w].equals(rows["serial", None])
+            per_round = statistics.median(x / y for x, y in zip(r, rates["serial", None], strict=True))
+            print(f"  {f'LocalCluster x{w}':18s} {max(r):7.2f} runs/s (median {statistics.median(r):.2f})  "
+                  f"{max(r) / serial:5.2f}x serial (median of rounds {per_round:.2f}x)  "
+                  f"rows identical to serial: {'yes' if same else 'NO'}")
         if args.breakdown:
             for defaults in (False, True):
                 label = "Dask defaults" if defaults else "DASK_CONFIG"
                 print(f"  {'CPU, ' + label:18s} {breakdown(the_spec, tmp, defaults)}")
     limit = ceiling(the_spec)
     print(f"  {'2 plain processes':18s} {limit:5.2f}x one process (no Dask, no Parquet: what the machine allows)")
-    ratio = results[2] / serial
+    ratio = max(rates["dask", 2]) / serial
     verdict = "PASS" if ratio >= TARGET else "FAIL"
-    print(f"  2 workers / serial = {ratio:.2f}x (target >= {TARGET}x): {verdict}; after: {_load()}")
+    print(f"  2 workers / serial = {ratio:.2f}x (target >= {TARGET}x): {verdict}; after: {_load()}; "
+          f"{_others(start)}")
     return 0
 
 
