@@ -1296,16 +1296,10 @@ class OffsetFreeMPC:
             For arguments of the wrong shape.
         """
         t0 = time.perf_counter()
-        mpc, obs, w = self.mpc, self.observer, self._w
+        mpc, obs = self.mpc, self.observer
         up = mpc.u_prev
         try:
-            w[:mpc.N] = obs._x
-            w[self._iy:self._iu] = y
-            w[self._iu:self._iD] = up
-            self._wR[:] = reference
-            if mpc.nmd:
-                self._wD[:] = 0.0 if measured_disturbance is None else measured_disturbance
-            self._ut_default = _fill_targets(self._wT, u_target, mpc.u_target, self._ut_default)
+            w = self._load(y, reference, measured_disturbance, u_target)
         except ValueError as exc:
             raise MPCError("update", f"argument of the wrong shape ({exc}); sizes: y {self._nym}, reference "
                                      f"{mpc.ny} or ({mpc.Np}, {mpc.ny}), measured_disturbance {mpc.nmd} or "
@@ -1324,6 +1318,18 @@ class OffsetFreeMPC:
         self.samples += 1
         return u, info
 
+    def _load(self, y, reference, measured_disturbance, u_target) -> np.ndarray:
+        """Write this sample's data (predicted state, measurement, last MV, reference, MDs, MV targets) into ``w``."""
+        mpc, w = self.mpc, self._w
+        w[:mpc.N] = self.observer._x
+        w[self._iy:self._iu] = y
+        w[self._iu:self._iD] = mpc.u_prev
+        self._wR[:] = reference
+        if mpc.nmd:
+            self._wD[:] = 0.0 if measured_disturbance is None else measured_disturbance
+        self._ut_default = _fill_targets(self._wT, u_target, mpc.u_target, self._ut_default)
+        return w
+
     def update_explicit(self, y, reference, measured_disturbance=None, *, u_target=None) -> np.ndarray:
         """One sample of the *unconstrained* law (for comparison): no QP, moves and MV clipped.
 
@@ -1332,15 +1338,9 @@ class OffsetFreeMPC:
         to ``[u_min, u_max]`` of the settings; soft output bounds are ignored.  Clipping is not
         the constrained optimum: with active bounds this differs from :meth:`update`.
         """
-        mpc, obs, w = self.mpc, self.observer, self._w
+        mpc, obs = self.mpc, self.observer
         up = mpc.u_prev
-        w[:mpc.N] = obs._x
-        w[self._iy:self._iu] = y
-        w[self._iu:self._iD] = up
-        self._wR[:] = reference
-        if mpc.nmd:
-            self._wD[:] = 0.0 if measured_disturbance is None else measured_disturbance
-        self._ut_default = _fill_targets(self._wT, u_target, mpc.u_target, self._ut_default)
+        w = self._load(y, reference, measured_disturbance, u_target)
         v = self._ve
         np.dot(self._Me, w, out=v)
         N, nu = mpc.N, mpc.nu

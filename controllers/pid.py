@@ -89,6 +89,7 @@ __all__ = [
     "SpeedPhaseOutput",
     "SpeedPhasePID",
     "TuningResult",
+    "shift_command",
     "shift_cost",
     "tune_pid",
 ]
@@ -629,6 +630,27 @@ class PIDShiftSettings:
 _PHASES = PhaseSettings()
 
 
+def shift_command(ctl, on: float, off: float, cut: float):
+    """The :class:`simulator.Command` of a shift controller for one sample.
+
+    ``ctl`` has the attributes of :class:`PIDShiftController` (and
+    :class:`~controllers.shift_control.ShiftController`): ``on``/``off`` (element names),
+    ``staying``, ``limit``, ``held``, ``inputs``, ``intervention_input``.  The oncoming and
+    offgoing elements get the requests ``on``/``off`` [N m] (already within their limits),
+    the staying ones their limit (1e4 N m without one), ``held`` its fixed capacities; the
+    external inputs are held, with the engine-torque intervention ``cut`` [N m].
+    """
+    from simulator import Command
+
+    cap = {ctl.on: on, ctl.off: off}
+    for e in ctl.staying:
+        cap[e] = ctl.limit.get(e, 1e4)
+    cap.update(ctl.held)
+    inputs = dict(ctl.inputs)
+    inputs[ctl.intervention_input] = cut
+    return Command(inputs, cap)
+
+
 class PIDShiftController:
     """Closed-loop shift controller for every shift type: a callable ``controller(meas) -> Command``.
 
@@ -740,8 +762,6 @@ class PIDShiftController:
 
     def __call__(self, meas):
         """One sample: a :class:`simulator.Command` for the measurement ``meas``."""
-        from simulator import Command
-
         t = float(meas.time)
         phase = self.machine.update(meas)
         if phase is not self._phase:
@@ -753,13 +773,7 @@ class PIDShiftController:
                 self.machine.speed_timeout = max(self.machine.speed_timeout, duration + self.timeout_margin)
         on, off, cut = self._requests(phase, t, meas)
         self._req = (on, off, cut)
-        cap = {self.on: self._cap(self.on, on), self.off: self._cap(self.off, off)}
-        for e in self.staying:
-            cap[e] = self.limit.get(e, 1e4)
-        cap.update(self.held)
-        inputs = dict(self.inputs)
-        inputs[self.intervention_input] = cut
-        return Command(inputs, cap)
+        return shift_command(self, self._cap(self.on, on), self._cap(self.off, off), cut)
 
     def _requests(self, phase: Phase | None, t: float, meas) -> tuple[float, float, float]:
         s = self.s

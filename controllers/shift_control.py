@@ -83,7 +83,7 @@ import numpy as np
 
 from .mpc import DisturbanceObserver, LinearMPC, LinearPredictionModel, MPCSettings, OffsetFreeMPC
 from .phases import Phase
-from .pid import PIDGains, PIDShiftSettings, SpeedPhasePID
+from .pid import PIDGains, PIDShiftSettings, SpeedPhasePID, shift_command
 from .strategy import PhaseMachine, PhaseSettings, ShiftPlan
 from .trajectory import OutputTorquePath, TrajectorySettings
 
@@ -839,7 +839,6 @@ class MPCSpeedLaw:
         if trajectory is not None and not (mimo and isinstance(trajectory, OutputTorquePath)):
             raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
                                     f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
-        self.trajectory = trajectory
         if (plan.from_gear, plan.to_gear, plan.shift_type.value) != ("3", "4", "POUS"):
             raise ShiftControlError(f"the MPC's prediction model is the 3->4 speed phase; found the "
                                     f"{plan.shift_type.value} {plan.from_gear}->{plan.to_gear}")
@@ -1144,8 +1143,6 @@ class ShiftController:
 
     def __call__(self, meas):
         """One sample: a :class:`simulator.Command` for the measurement ``meas``."""
-        from simulator import Command
-
         t = float(meas.time)
         phase = self.machine.update(meas)
         sig = self._signals(meas) if phase is not None else None
@@ -1160,13 +1157,7 @@ class ShiftController:
         on, off, cut = self._requests(phase, t, meas, sig)
         on, off = self._cap(self.on, on), self._cap(self.off, off)
         self._req = (on, off, cut)
-        cap = {self.on: on, self.off: off}
-        for e in self.staying:
-            cap[e] = self.limit.get(e, 1e4)
-        cap.update(self.held)
-        inputs = dict(self.inputs)
-        inputs[self.intervention_input] = cut
-        return Command(inputs, cap)
+        return shift_command(self, on, off, cut)
 
     def _requests(self, phase: Phase | None, t: float, meas, sig: ShiftSignals | None) -> tuple[float, float, float]:
         s = self.s

@@ -204,7 +204,6 @@ class OutputTorquePath:
         self.speed_time = _positive("speed_time", speed_time)
         self.lead = _positive("lead", lead)
         self.i_old, self.i_new = plan.from_ratio, plan.to_ratio
-        self.rho = self.i_old / self.i_new
         self.k_on, self.k_off = abs(plan.oncoming_static), abs(plan.offgoing_static)
         self.inversion = StaticInversion(plan) if inversion is None else inversion
         self.a_out = plan.output_acceleration
