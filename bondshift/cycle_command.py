@@ -113,10 +113,9 @@ def validate_cycle(document: Any, *, backend: str | None = None, source: str | N
     ----------
     document : object
         The parsed JSON document.
-    backend : {"jsonschema", "builtin"}, optional
-        Validator: default ``jsonschema`` if installed, else the built-in one of
-        :mod:`bondshift.schema` (which this schema keeps to, plus ``items`` on its top-level
-        arrays).
+    backend : {"jsonschema"}, optional
+        Kept for callers that name it: ``jsonschema`` is the only validator
+        (:func:`bondshift.schema.schema_errors`).
     source : str, optional
         Named at the start of the error message (e.g. the file name).
 
@@ -127,40 +126,12 @@ def validate_cycle(document: Any, *, backend: str | None = None, source: str | N
         first problem and what was expected there, e.g. ``$.shifts[0].type: expected one of
         "POUS", ...``.
     ValueError
-        For an unknown ``backend``.
+        For a ``backend`` other than ``"jsonschema"``.
     """
-    from .schema import (
-        _BUILTIN_KEYWORDS,
-        _builtin_errors,
-        _jsonschema_errors,
-        _non_finite,
-        _schema_keywords,
-        json_path,
-        validator_backend,
-    )
+    from .schema import check_backend, json_path, schema_errors
 
-    backend = backend or validator_backend()
-    schema = _schema()
-    errors = list(_non_finite(document, ()))
-    if not errors:
-        if backend == "jsonschema":
-            errors = list(_jsonschema_errors(schema, document))
-        elif backend == "builtin":
-            # the built-in keywords everywhere, and `items` on the top-level properties only
-            unsupported = set(_schema_keywords({k: v for k, v in schema.items() if k != "properties"}))
-            for prop in schema["properties"].values():
-                unsupported |= set(_schema_keywords(prop)) - {"items"}
-            unsupported -= _BUILTIN_KEYWORDS
-            if unsupported:  # pragma: no cover - guards a schema edit
-                raise ValueError(f"the built-in validator does not implement {sorted(unsupported)}")
-            errors = list(_builtin_errors(schema, document, schema, ()))
-            if isinstance(document, Mapping):  # `items` of the top-level arrays
-                for key, prop in schema["properties"].items():
-                    if "items" in prop and isinstance(document.get(key), list):
-                        for i, item in enumerate(document[key]):
-                            errors += _builtin_errors(prop["items"], item, schema, (key, i))
-        else:
-            raise ValueError(f"backend must be 'jsonschema' or 'builtin', got {backend!r}")
+    check_backend(backend)
+    errors = schema_errors(_schema(), document)
     if errors:
         seen: dict[tuple[str, str], None] = {}
         for e in sorted(errors, key=lambda e: [str(p) for p in e.path]):

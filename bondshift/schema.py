@@ -33,9 +33,9 @@ Beyond the schema, :func:`validate_metrics` checks two consistencies: ``step_tim
 step_time_median_us``, and ``clutch_energy_J`` equals the sum of ``clutch_energy_by_element_J``
 (relative tolerance 1e-6) when both are numbers.
 
-Validation uses the ``jsonschema`` package when it is installed, else a small built-in
-validator for the keywords this schema uses; both report errors the same way
-(:class:`MetricsSchemaError`, with the JSON path of the offending value).
+Validation uses the ``jsonschema`` package (a runtime dependency: a home-made validator
+accepted documents that the schema rejects, issue #17); its errors are reported as
+:class:`MetricsSchemaError`, with the JSON path of the offending value.
 """
 
 from __future__ import annotations
@@ -63,7 +63,6 @@ __all__ = [
     "metrics_document",
     "read_metrics",
     "validate_metrics",
-    "validator_backend",
     "write_metrics",
 ]
 
@@ -89,15 +88,6 @@ MPC_KEYS = ("step_time_median_us", "step_time_p99_us")
 """Keys an MPC controller's metrics must have in addition (numbers, never null)."""
 
 _SCHEMA_FILE = "metrics.schema.json"
-_BUILTIN_KEYWORDS = frozenset(
-    {
-        # annotations
-        "$schema", "$id", "title", "description", "$defs", "$comment",
-        # applicators and assertions the built-in validator implements
-        "$ref", "allOf", "if", "then", "else", "type", "const", "enum", "minimum", "maximum",
-        "required", "properties", "patternProperties", "additionalProperties", "minProperties",
-    }
-)  # fmt: skip
 
 
 class MetricsSchemaError(ValueError):
@@ -176,17 +166,8 @@ def json_path(parts: Sequence[str | int]) -> str:
     return out
 
 
-def validator_backend() -> str:
-    """``"jsonschema"`` if that package can be imported, else ``"builtin"``."""
-    try:
-        import jsonschema  # noqa: F401
-    except ImportError:
-        return "builtin"
-    return "jsonschema"
-
-
 # ---------------------------------------------------------------------------------------------
-# error description shared by both backends
+# error description
 # ---------------------------------------------------------------------------------------------
 
 
@@ -268,128 +249,42 @@ def _describe(
 
 
 # ---------------------------------------------------------------------------------------------
-# the built-in validator (the keywords in _BUILTIN_KEYWORDS only)
+# jsonschema
 # ---------------------------------------------------------------------------------------------
 
 
-def _is_type(value: Any, name: str) -> bool:
-    if name == "null":
-        return value is None
-    if name == "boolean":
-        return isinstance(value, bool)
-    if name == "integer":
-        if isinstance(value, bool):
-            return False
-        return isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-    if name == "number":
-        return isinstance(value, int | float) and not isinstance(value, bool)
-    if name == "string":
-        return isinstance(value, str)
-    if name == "object":
-        return isinstance(value, Mapping)
-    if name == "array":
-        return isinstance(value, list | tuple)
-    raise ValueError(f"unknown JSON type {name!r} in the schema")
+def check_backend(backend: str | None) -> None:
+    """Accept ``backend`` None or ``"jsonschema"`` (the only validator since issue #17).
+
+    Raises
+    ------
+    ValueError
+        For any other value, e.g. ``"builtin"`` (the built-in validator was removed).
+    """
+    if backend not in (None, "jsonschema"):
+        raise ValueError(f"backend must be 'jsonschema' (or left out), got {backend!r}: the built-in validator was "
+                         "removed because it accepted documents the schema rejects; jsonschema is a dependency")
 
 
-def _resolve(root: Mapping[str, Any], ref: str) -> Any:
-    if not ref.startswith("#"):
-        raise ValueError(f"the built-in validator resolves local references only, got {ref!r}")
-    node: Any = root
-    for part in ref[1:].split("/")[1:]:
-        node = node[part.replace("~1", "/").replace("~0", "~")]
-    return node
-
-
-def _equal(a: Any, b: Any) -> bool:
-    """JSON equality (1 == 1.0, but True != 1)."""
-    if isinstance(a, bool) or isinstance(b, bool):
-        return isinstance(a, bool) and isinstance(b, bool) and a == b
-    return a == b
-
-
-def _builtin_errors(schema: Any, instance: Any, root: Mapping[str, Any], path: tuple) -> Iterator[_Error]:
-    if schema is True:
-        return
-    if schema is False:
-        yield from _describe("false", False, instance, {}, path)
-        return
-    if "$ref" in schema:
-        yield from _builtin_errors(_resolve(root, schema["$ref"]), instance, root, path)
-    for sub in schema.get("allOf", ()):
-        yield from _builtin_errors(sub, instance, root, path)
-    if "if" in schema:
-        matched = next(_builtin_errors(schema["if"], instance, root, path), None) is None
-        branch = schema.get("then" if matched else "else")
-        if branch is not None:
-            yield from _builtin_errors(branch, instance, root, path)
-    if "type" in schema:
-        types = [schema["type"]] if isinstance(schema["type"], str) else schema["type"]
-        if not any(_is_type(instance, t) for t in types):
-            yield from _describe("type", schema["type"], instance, schema, path)
-            return
-    if "const" in schema and not _equal(instance, schema["const"]):
-        yield from _describe("const", schema["const"], instance, schema, path)
-    if "enum" in schema and not any(_equal(instance, v) for v in schema["enum"]):
-        yield from _describe("enum", schema["enum"], instance, schema, path)
-    if _is_type(instance, "number"):
-        if "minimum" in schema and instance < schema["minimum"]:
-            yield from _describe("minimum", schema["minimum"], instance, schema, path)
-        if "maximum" in schema and instance > schema["maximum"]:
-            yield from _describe("maximum", schema["maximum"], instance, schema, path)
-    if isinstance(instance, Mapping):
-        if "required" in schema and any(k not in instance for k in schema["required"]):
-            yield from _describe("required", schema["required"], instance, schema, path)
-        if "minProperties" in schema and len(instance) < schema["minProperties"]:
-            yield from _describe("minProperties", schema["minProperties"], instance, schema, path)
-        props = schema.get("properties", {})
-        patterns = schema.get("patternProperties", {})
-        additional = schema.get("additionalProperties", True)
-        extra_false = False
-        for key, value in instance.items():
-            matched_any = False
-            if key in props:
-                matched_any = True
-                yield from _builtin_errors(props[key], value, root, (*path, key))
-            for pattern, sub in patterns.items():
-                if re.search(pattern, key):
-                    matched_any = True
-                    yield from _builtin_errors(sub, value, root, (*path, key))
-            if not matched_any:
-                if additional is False:
-                    extra_false = True
-                else:
-                    yield from _builtin_errors(additional, value, root, (*path, key))
-        if extra_false:
-            yield from _describe("additionalProperties", False, instance, schema, path)
-
-
-def _schema_keywords(node: Any) -> Iterator[str]:
-    """Every keyword used anywhere in a schema (for the built-in validator's coverage check)."""
-    if isinstance(node, Mapping):
-        for key, value in node.items():
-            yield key
-            if key in ("properties", "patternProperties", "$defs"):
-                for sub in value.values():
-                    yield from _schema_keywords(sub)
-            elif key in ("allOf", "anyOf", "oneOf", "prefixItems"):
-                for sub in value:
-                    yield from _schema_keywords(sub)
-            elif key in ("additionalProperties", "if", "then", "else", "not", "items", "propertyNames"):
-                yield from _schema_keywords(value)
-
-
-# ---------------------------------------------------------------------------------------------
-# jsonschema backend
-# ---------------------------------------------------------------------------------------------
-
-
-def _jsonschema_errors(schema: Mapping[str, Any], document: Any) -> Iterator[_Error]:
+@lru_cache(maxsize=4)
+def _validator(schema_text: str):
     import jsonschema
 
-    validator = jsonschema.Draft202012Validator(schema)
+    return jsonschema.Draft202012Validator(json.loads(schema_text))
+
+
+def schema_errors(schema: Mapping[str, Any], document: Any) -> list[_Error]:
+    """Every problem of ``document`` against ``schema`` (draft 2020-12, validated by ``jsonschema``).
+
+    Non-finite floats are reported first (and alone): NaN and Infinity are not JSON.
+    """
+    errors = list(_non_finite(document, ()))
+    if errors:
+        return errors
+    validator = _validator(json.dumps(schema, sort_keys=True))
     for err in validator.iter_errors(document):
-        yield from _from_jsonschema(err)
+        errors += _from_jsonschema(err)
+    return errors
 
 
 def _from_jsonschema(err: Any) -> list[_Error]:
@@ -423,7 +318,7 @@ def _non_finite(value: Any, path: tuple) -> Iterator[_Error]:
 
 
 def _number(value: Any) -> bool:
-    return _is_type(value, "number")
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _consistency(document: Mapping[str, Any]) -> Iterator[_Error]:
@@ -455,8 +350,8 @@ def validate_metrics(document: Any, *, backend: str | None = None, source: str |
     ----------
     document : object
         The parsed JSON document (dicts, lists, str, int, float, bool, None).
-    backend : {"jsonschema", "builtin"}, optional
-        Validator to use; default: ``jsonschema`` if installed, else the built-in one.
+    backend : {"jsonschema"}, optional
+        Kept for callers that name it: ``jsonschema`` is the only validator.
     source : str, optional
         Named at the start of the error message (e.g. the file name).
 
@@ -467,21 +362,10 @@ def validate_metrics(document: Any, *, backend: str | None = None, source: str |
         problem and says what was expected there, e.g.
         ``$.controllers.mpc.step_time_p99_us: missing required key (an MPC controller ...)``.
     ValueError
-        For an unknown ``backend``.
+        For a ``backend`` other than ``"jsonschema"``.
     """
-    backend = backend or validator_backend()
-    schema = _schema()
-    errors: list[_Error] = list(_non_finite(document, ()))
-    if not errors:
-        if backend == "jsonschema":
-            errors = list(_jsonschema_errors(schema, document))
-        elif backend == "builtin":
-            unsupported = set(_schema_keywords(schema)) - _BUILTIN_KEYWORDS
-            if unsupported:  # pragma: no cover - guards a schema edit
-                raise ValueError(f"the built-in validator does not implement {sorted(unsupported)}")
-            errors = list(_builtin_errors(schema, document, schema, ()))
-        else:
-            raise ValueError(f"backend must be 'jsonschema' or 'builtin', got {backend!r}")
+    check_backend(backend)
+    errors = schema_errors(_schema(), document)
     if not errors and isinstance(document, Mapping):
         errors = list(_consistency(document))
     if errors:

@@ -95,7 +95,6 @@ def test_overview_png_and_svg(pid_run):
 def test_cycle_json_validates_and_adds_up(pid_run):
     *_, out = pid_run
     doc = read_cycle(out / "cycle.json")
-    validate_cycle(doc, backend="builtin")
     validate_cycle(doc, backend="jsonschema")
     assert doc["profile"] == {"name": "short", "source": "built-in", "file": None, "duration_s": 8.0,
                               "breakpoints": 4, "max_pedal": 0.7, "max_grade_rad": 0.1}
@@ -192,7 +191,7 @@ BREAKS = [
 ]
 
 
-@pytest.mark.parametrize("backend", ["builtin", "jsonschema"])
+@pytest.mark.parametrize("backend", ["jsonschema", None])
 @pytest.mark.parametrize(("case", "edit", "pattern"), BREAKS, ids=[b[0] for b in BREAKS])
 def test_schema_rejects_bad_documents(ramp_json, backend, case, edit, pattern):
     doc = copy.deepcopy(_valid_document(ramp_json))

@@ -1,9 +1,7 @@
-"""The metrics.json schema, its validators and the writer (bondshift.schema)."""
+"""The metrics.json schema, its validator (jsonschema) and the writer (bondshift.schema)."""
 
 from __future__ import annotations
 
-import copy
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -21,15 +19,10 @@ from bondshift.schema import (
     metrics_document,
     read_metrics,
     validate_metrics,
-    validator_backend,
     write_metrics,
 )
 
-HAVE_JSONSCHEMA = importlib.util.find_spec("jsonschema") is not None
-BACKENDS = [
-    pytest.param("jsonschema", marks=pytest.mark.skipif(not HAVE_JSONSCHEMA, reason="jsonschema not installed")),
-    "builtin",
-]
+BACKENDS = ["jsonschema", None]  # named, or left out: the same validator
 
 
 def metrics(**changes) -> dict:
@@ -88,11 +81,9 @@ def test_schema_is_package_data_and_a_valid_draft_2020_12_schema():
     assert schema["$defs"]["mpc_step_times"]["required"] == list(MPC_KEYS)
     load_schema()["title"] = "changed"  # a copy: the cached schema is not affected
     assert load_schema()["title"] == "bondshift metrics.json"
-    if HAVE_JSONSCHEMA:
-        import jsonschema
+    import jsonschema
 
-        jsonschema.Draft202012Validator.check_schema(schema)
-        assert validator_backend() == "jsonschema"
+    jsonschema.Draft202012Validator.check_schema(schema)
 
 
 def test_required_keys_match_shift_metrics():
@@ -295,9 +286,7 @@ def test_nan_is_rejected_with_its_path(backend):
     assert "finite number or null" in err.expected
 
 
-def test_backends_report_the_same_errors():
-    if not HAVE_JSONSCHEMA:
-        pytest.skip("jsonschema not installed")
+def test_every_error_is_reported_in_order():
     doc = document()
     ctrl = doc["controllers"]
     del ctrl["ramp"]["shift_time_s"]
@@ -306,16 +295,25 @@ def test_backends_report_the_same_errors():
     del ctrl["mpc"]["step_time_median_us"]
     ctrl["other"] = metrics(kind="mpc", step_time_median_us="fast", step_time_p99_us=1.0)
     doc["surplus"] = {}
-    a = failure(copy.deepcopy(doc), "jsonschema")
-    b = failure(copy.deepcopy(doc), "builtin")
-    assert a.errors == b.errors
-    assert str(a) == str(b)
-    assert len(a.errors) == 6 and "(and 5 more:" in str(a)
+    err = failure(doc, "jsonschema")
+    assert len(err.errors) == 6 and "(and 5 more:" in str(err)
+    assert err.errors[0] == ("$.controllers.mpc.step_time_median_us", err.errors[0][1])
 
 
 def test_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
         validate_metrics(document(), backend="nope")
+    with pytest.raises(ValueError, match="built-in validator was removed"):
+        validate_metrics(document(), backend="builtin")
+
+
+def test_a_null_in_a_string_array_is_rejected():
+    """Issue 17 item 7: the removed built-in validator accepted calibration.gear_pairs = [5, None]."""
+    from bondshift.cycle_command import CycleSchemaError, validate_cycle
+
+    with pytest.raises(CycleSchemaError, match=r"\$\.calibration\.gear_pairs\[0\]: expected string, got integer 5"):
+        validate_cycle(_cycle_document(gear_pairs=[5, None]))
+    validate_cycle(_cycle_document(gear_pairs=["3-4"]))  # the same document with a string is valid
 
 
 # ---------------------------------------------------------------------------------------------
@@ -352,3 +350,33 @@ def test_json_path():
     assert json_path(["controllers", "mpc", "step_time_p99_us"]) == "$.controllers.mpc.step_time_p99_us"
     assert json_path(["controllers", "my ctrl", 0]) == "$.controllers['my ctrl'][0]"
     assert json_path(["a", "it's"]) == "$.a['it\\'s']"
+
+
+def _cycle_document(gear_pairs) -> dict:
+    """A valid cycle.json without shifts (built by hand) whose calibration lists ``gear_pairs``."""
+    from dataclasses import asdict
+
+    from bondshift.cycle import CycleSettings
+
+    by_type = dict.fromkeys(("POUS", "PODS", "PFUS", "PFDS"), 0)
+    energy = dict.fromkeys(("engine_work_J", "converter_loss_J", "road_load_J", "halfshaft_damping_J",
+                            "stored_change_J", "other_J", "residual_J"), 0.0)
+    return {
+        "schema_version": 1,
+        "profile": {"name": "short", "source": "built-in", "file": None, "duration_s": 8.0, "breakpoints": 4},
+        "controller": "pid", "settings": asdict(CycleSettings()), "shifts": [], "refused": [],
+        "totals": {"shifts": 0, "completed": 0, "timeouts": 0, "refused": 0, "by_type": by_type,
+                   "completed_by_type": dict(by_type), "clutch_energy_J": 0.0, "simulated_time_s": 8.0,
+                   "wall_time_s": 1.0, "run_wall_time_s": 1.0},
+        "energy": {**energy, "clutch_heat_J": {}},
+        "calibration": {"file": "c.toml", "gear_pairs": gear_pairs, "calibrated_shifts": []},
+    }
+
+
+def test_jsonschema_is_a_runtime_dependency():
+    """Without it the package would have no validator: it must be in [project] dependencies, not an extra."""
+    import tomllib
+
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert any(d.startswith("jsonschema") for d in pyproject["project"]["dependencies"])
+    assert not any(d.startswith("jsonschema") for d in pyproject["project"]["optional-dependencies"]["dev"])
