@@ -7,13 +7,24 @@ hash of the generated C source (and of the compiler command), so a model compile
 per machine: later runs, and other processes, load the cached file.
 
 Cache directory: ``$BONDSHIFT_CACHE`` if set, else ``.bondshift-cache/`` under the
-current working directory.  Compiler: the ``compiler`` argument, else ``$CC``, else the
-first of ``gcc``, ``cc``, ``clang`` on the ``PATH``.
+current working directory.
+
+Every cache entry ``<stem>.so`` has a sidecar ``<stem>.so.check`` (its size and SHA-256, written
+after the library is complete and renamed into place).  An entry is loaded only when the
+library matches its sidecar: a truncated library (a compiler or a copy cut short; loading it
+crashed the process with SIGBUS), a garbled one ("Cannot load shared library") or one without a
+sidecar (a crash between the two writes, or a cache from before the sidecars) is rebuilt, and
+a warning names it and says why (logger ``codegen.compiled``).
+
+Compiler: the ``compiler`` argument, else ``$CC``, else the first of ``gcc``, ``cc``,
+``clang`` on the ``PATH``.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import logging
 import os
 import re
 import shutil
@@ -31,6 +42,8 @@ from .errors import CompilationError, CompilerNotFoundError
 __all__ = [
     "DEFAULT_FLAGS",
     "CompiledLibrary",
+    "cache_entry_problem",
+    "check_path",
     "compile_functions",
     "default_cache_dir",
     "find_compiler",
@@ -41,6 +54,8 @@ DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-shared", "-fPIC")
 """Compiler flags of the shared library (``-lm`` is appended after the source)."""
 
 _CANDIDATES = ("gcc", "cc", "clang")
+_CHECK_SUFFIX = ".check"
+_log = logging.getLogger(__name__)
 
 
 def default_cache_dir() -> Path:
@@ -158,15 +173,71 @@ def compile_functions(
     digest = key.hexdigest()[:20]
     stem = f"{_c_name(name)[:80]}_{digest}"
     so_path = cache / f"{stem}.so"
-    cached = so_path.exists()
+    problem = cache_entry_problem(so_path) if so_path.exists() else None
+    cached = so_path.exists() and problem is None
+    if problem is not None:
+        _log.warning("compile cache: %s %s; rebuilding it", so_path, problem)
     if not cached:
-        cc = find_compiler(compiler)
-        cache.mkdir(parents=True, exist_ok=True)
-        c_path = cache / f"{stem}.c"
-        _atomic_write(c_path, source)
-        _compile(cc, flags, c_path, so_path)
-    loaded = {n: ca.external(n, str(so_path)) for n in names}
+        _build(source, stem, cache, so_path, compiler, flags)
+    try:
+        loaded = {n: ca.external(n, str(so_path)) for n in names}
+    except RuntimeError as exc:  # matched its checksum but does not load (e.g. built for another machine)
+        if not cached:
+            raise CompilationError(f"the library just compiled, {so_path}, does not load: {exc}") from exc
+        _log.warning("compile cache: %s does not load (%s); rebuilding it", so_path, " ".join(str(exc).split())[:200])
+        _build(source, stem, cache, so_path, compiler, flags)
+        loaded = {n: ca.external(n, str(so_path)) for n in names}
+        cached = False
     return CompiledLibrary(so_path, digest, MappingProxyType(loaded), cached)
+
+
+def _build(source: str, stem: str, cache: Path, so_path: Path, compiler: str | None, flags: Sequence[str]) -> None:
+    """Compile ``source`` into the cache entry ``so_path`` and write its sidecar."""
+    cc = find_compiler(compiler)
+    cache.mkdir(parents=True, exist_ok=True)
+    c_path = cache / f"{stem}.c"
+    _atomic_write(c_path, source)
+    _compile(cc, flags, c_path, so_path)
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_path(so_path: str | os.PathLike) -> Path:
+    """The sidecar of a cache entry: ``<stem>.so.check`` (JSON ``{"size": bytes, "sha256": hex}``)."""
+    so_path = Path(so_path)
+    return so_path.with_name(so_path.name + _CHECK_SUFFIX)
+
+
+def cache_entry_problem(so_path: str | os.PathLike) -> str | None:
+    """Why the cached library ``so_path`` must not be loaded, or None when it matches its sidecar.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"is truncated (1024 bytes, 16384 when built)"``, ``"does not match the checksum
+        recorded when it was built"``, ``"has no checksum (.check file)"``.
+    """
+    so_path = Path(so_path)
+    side = check_path(so_path)
+    try:
+        recorded = json.loads(side.read_text())
+        size, sha = int(recorded["size"]), str(recorded["sha256"])
+    except FileNotFoundError:
+        return f"has no checksum ({side.name})"
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return f"has an unreadable checksum file {side.name} ({type(exc).__name__})"
+    actual = so_path.stat().st_size
+    if actual != size:
+        return f"is {'truncated' if actual < size else 'longer than built'} ({actual} bytes, {size} when built)"
+    if _digest(so_path) != sha:
+        return "does not match the checksum recorded when it was built"
+    return None
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -194,4 +265,6 @@ def _compile(cc: str, flags: Sequence[str], c_path: Path, so_path: Path) -> None
             "check that the compiler works (e.g. 'gcc --version') or use compiled=False"
         )
     os.chmod(tmp, 0o755)
+    record = json.dumps({"size": Path(tmp).stat().st_size, "sha256": _digest(Path(tmp))})
     os.replace(tmp, so_path)
+    _atomic_write(check_path(so_path), record)  # after the library: a sidecar vouches for a complete file
