@@ -33,10 +33,14 @@ from bondgraph import BondGraph, C, I, OnePort
 from codegen import make_functions
 from codegen.sx import to_sx
 
-__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "ModePlant"]
+__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "IntegrationError", "ModePlant"]
 
 SLIP_EPSILON = 1e-9
 """Offset [rad/s] selecting the one-sided limit of a friction law at zero slip."""
+
+
+class IntegrationError(RuntimeError):
+    """The plant integrator cannot meet its tolerance (a discontinuous right-hand side)."""
 
 
 @dataclass(frozen=True)
@@ -317,6 +321,14 @@ class ModePlant:
     def advance(self, x, energy, u0, u1, c0, c1, sigma, h):
         """Integrate over ``h`` seconds; inputs interpolated from ``(u0, c0)`` to ``(u1, c1)``.
 
+        The step count per call is doubled until the error estimate meets the tolerances.
+        When it does not with :data:`MAX_STEPS` steps, or stops shrinking at the rate of a
+        smooth right-hand side (a kink of a piecewise-linear input such as the engine's
+        full-load table, where the step across the kink is only second-order accurate), the
+        interval is halved and each half integrated the same way, down to
+        ``h / 2**MAX_SPLIT_DEPTH``: the few steps next to a kink become short, the others keep
+        their length.
+
         Returns
         -------
         x, energy, guards, outputs
@@ -325,24 +337,53 @@ class ModePlant:
 
         Raises
         ------
-        RuntimeError
-            If the error estimate stays above tolerance with 1024 steps per call.
+        IntegrationError
+            If the error estimate stays above tolerance even on the shortest sub-interval.
+        """
+        return self._advance(np.asarray(x, dtype=float), np.asarray(energy, dtype=float), u0, u1, c0, c1,
+                             sigma, h, 0)
+
+    def _advance(self, x, energy, u0, u1, c0, c1, sigma, h, depth):
+        out, err = self._doubling(x, energy, u0, u1, c0, c1, sigma, h)
+        if err <= 1.0:
+            return out
+        if depth >= MAX_SPLIT_DEPTH:
+            raise IntegrationError(
+                f"plant integration did not meet its tolerance over {h:.3g} s in mode "
+                f"{'+'.join(sorted(self.locked)) or 'none locked'} (error {err:.3g} of the tolerance, "
+                f"{MAX_STEPS} steps on an interval split {MAX_SPLIT_DEPTH} times); the right-hand side is "
+                "probably discontinuous there: check the friction laws and input tables for jumps"
+            )
+        um, cm = 0.5 * (np.asarray(u0) + np.asarray(u1)), 0.5 * (np.asarray(c0) + np.asarray(c1))
+        xa, ea, _, _ = self._advance(x, energy, u0, um, c0, cm, sigma, 0.5 * h, depth + 1)
+        return self._advance(xa, ea, um, u1, cm, c1, sigma, 0.5 * h, depth + 1)
+
+    def _doubling(self, x, energy, u0, u1, c0, c1, sigma, h):
+        """``((x, energy, guards, outputs), error)`` with the step count doubled until the error is <= 1.
+
+        Gives up early (returns an error > 1) when doubling reduces the error by less than a
+        factor 4 from 16 steps on: the error of a smooth right-hand side falls by 32 per
+        doubling, that of a step across a kink by 4, so more steps over the whole interval
+        would not help and halving the interval (:meth:`_advance`) does.
         """
         z0 = np.concatenate([x, energy, [0.0]])
         pvec = np.concatenate([u0, u1, c0, c1, sigma, [h]])
         n = self._last_steps
+        previous = np.inf
         while True:
             zf, err, g, y = self._steppers[n](z0, pvec)
             err = float(err)
-            if err <= 1.0 or n >= _STEP_COUNTS[-1]:
+            stalled = n >= 16 and err > 0.25 * previous
+            if err <= 1.0 or n >= MAX_STEPS or stalled or not np.isfinite(err):
                 break
+            previous = err
             n *= 2
         # start the next call from the step count that sufficed, trying fewer now and then
         self._last_steps = max(self.plant.min_steps, n // 2) if err < 0.05 else n
-        if err > 1.0:
-            raise RuntimeError(f"plant integration did not meet its tolerance over {h} s (error {err:.3g})")
+        if not err <= 1.0:
+            return None, err if np.isfinite(err) else np.inf
         zf = zf.full().ravel()
-        return zf[: self.n_x], zf[self.n_x : self.n_x + self.n_energy], g.full().ravel(), y.full().ravel()
+        return (zf[: self.n_x], zf[self.n_x : self.n_x + self.n_energy], g.full().ravel(), y.full().ravel()), err
 
     def evaluate_guards(self, x, u, cap, sigma) -> np.ndarray:
         """Guard values (see the module docstring) at one point."""
@@ -373,6 +414,10 @@ class ModePlant:
 
 
 _STEP_COUNTS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
+MAX_STEPS = _STEP_COUNTS[-1]
+"""Most Dormand-Prince steps of one generated call over an interval."""
+MAX_SPLIT_DEPTH = 16
+"""How often :meth:`ModePlant.advance` may halve an interval whose error stays above tolerance."""
 
 # Dormand-Prince 5(4) tableau
 _DP_A = [
