@@ -250,6 +250,33 @@ def validate_structure(graph: BondGraph) -> list[str]:
     for pname, ref in graph.ports.items():
         if ref.element not in names:
             problems.append(f"port {pname!r} refers to {ref.element!r}, which is not an element of the graph")
+    problems.extend(_state_clashes(graph))
+    return problems
+
+
+def _state_clashes(graph: BondGraph) -> list[str]:
+    """One problem per state symbol that two or more storage elements (I, C) would share.
+
+    A state symbol names one degree of freedom, so two storage elements with the same state
+    symbol (typically two instances of one component whose members were given explicit
+    state names, e.g. two ``simple_planetary()`` sets both with ``w_S``) would silently be
+    derived as one variable: that is never legitimate.  Shared *parameter* symbols (two
+    members with the same inertia ``I_S``) are not flagged: giving two elements the same
+    value is a legitimate modelling choice.
+    """
+    owners: dict[str, list[str]] = {}
+    for name, el in graph.elements.items():
+        if isinstance(el, (I, C)):
+            owners.setdefault(el.flow_state.name, []).append(name)
+    problems = []
+    for state, elements in owners.items():
+        if len(elements) > 1:
+            listed = " and ".join(repr(e) for e in elements)
+            problems.append(
+                f"storage elements {listed} have the same state symbol {state!r}, so they would be derived as one "
+                "variable; give each its own state name (state=...), or give each component instance its own "
+                "member names (e.g. simple_planetary(h, members={...}))"
+            )
     return problems
 
 
@@ -379,6 +406,13 @@ class Builder:
 
         Element and bond names get ``prefix.`` in front, so default parameter symbols become
         e.g. ``I_prefix_member``; symbols given explicitly are kept.
+
+        Explicit symbols are kept on purpose: two instances may share a parameter (two
+        members with the same inertia value ``I_S``), which is legitimate.  A *state* symbol
+        shared by two storage elements is never legitimate (it would make two degrees of
+        freedom one variable), so :meth:`build` reports it, naming both elements and the
+        symbol, together with every other problem: give the instances their own member or
+        state names.
         """
         try:
             _check_name(prefix, "component prefix")

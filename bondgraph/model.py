@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import sympy as sp
 
-from .elements import C, I, OnePort, R, Se, Sf
+from .elements import C, I, OneJunction, OnePort, R, Se, Sf, ZeroJunction
 from .errors import DerivationError
 
 if TYPE_CHECKING:
@@ -133,23 +133,57 @@ class Model:
             self._cache[cache_key] = self._explicit(self.implicit_outputs[key])
         return self._cache[cache_key]
 
-    def _one_port_bond(self, element: str):
+    def element_bond(self, kind: str, element: str) -> tuple[str, int]:
+        """The bond carrying ``element``'s effort (``kind="e"``) or flow (``"f"``), and its sign.
+
+        The variable is ``sign * bond variable`` of the returned bond:
+
+        * a one-port: its bond, the flow oriented into the element (``sign = -1`` when the
+          bond points away from it), so that effort * flow is the power into it;
+        * ``"f"`` of a 1-junction: its common flow, the bond flow of any of its bonds (all
+          equal, ``sign = +1``); it is the flow into every one-port bonded from the junction
+          (a member inertia) and the speed of a massless planetary member;
+        * ``"e"`` of a 0-junction: its common effort, likewise.
+
+        Parameters
+        ----------
+        kind
+            ``"e"`` or ``"f"``.
+        element
+            An element name of the model's graph.
+
+        Raises
+        ------
+        KeyError
+            For an unknown element (the message lists the elements).
+        DerivationError
+            For a variable that is not unique: the effort of a 1-junction, the flow of a
+            0-junction, either variable of a two-port (use :meth:`bond_effort` or
+            :meth:`bond_flow` on one of its bonds).
+        """
         el = self.graph.elements.get(element)
         if el is None:
-            raise KeyError(f"{self.name!r} has no element {element!r}")
-        if not isinstance(el, OnePort):
-            raise KeyError(f"{el.kind} {element!r} is not a one-port; use bond_effort/bond_flow on one of its bonds")
-        return self.graph.bonds_of(element)[0]
+            raise KeyError(f"{self.name!r} has no element {element!r}; elements are {list(self.graph.elements)}")
+        bonds = self.graph.bonds_of(element)
+        if isinstance(el, OnePort):
+            b = bonds[0]
+            return b.name, (1 if kind == "e" or b.head.element == element else -1)
+        common = {"f": OneJunction, "e": ZeroJunction}[kind]
+        if isinstance(el, common) and bonds:
+            return bonds[0].name, 1
+        raise DerivationError(_not_unique(el, kind, [b.name for b in bonds]))
 
     def effort(self, element: str) -> sp.Expr:
-        """Effort of one-port ``element`` (e.g. a locked clutch's reaction torque [N m])."""
-        return self.bond_effort(self._one_port_bond(element).name)
+        """Effort of one-port ``element`` (e.g. a locked clutch's reaction torque [N m]) or the
+        common effort of 0-junction ``element``; see :meth:`element_bond`."""
+        bond, sign = self.element_bond("e", element)
+        return sign * self.bond_effort(bond)
 
     def flow(self, element: str) -> sp.Expr:
-        """Flow of one-port ``element``, oriented into it (power in = effort * flow)."""
-        b = self._one_port_bond(element)
-        sign = 1 if b.head.element == element else -1
-        return sign * self.bond_flow(b.name)
+        """Flow of one-port ``element``, oriented into it (power in = effort * flow), or the
+        common flow of 1-junction ``element`` (a member's speed [rad/s]); see :meth:`element_bond`."""
+        bond, sign = self.element_bond("f", element)
+        return sign * self.bond_flow(bond)
 
     def power(self, element: str) -> sp.Expr:
         """Power flowing into one-port ``element`` [W]."""
@@ -284,6 +318,19 @@ class Model:
         """LaTeX of ``M \\dot x = f``."""
         xd = sp.Matrix(self.state_derivatives)
         return f"{sp.latex(self.mass_matrix)} {sp.latex(xd)} = {sp.latex(self.forcing)}"
+
+
+def _not_unique(el, kind: str, bonds: list[str]) -> str:
+    """The message for an effort or flow that an element does not have as one value."""
+    what = {"e": "effort", "f": "flow"}[kind]
+    method = {"e": "bond_effort", "f": "bond_flow"}[kind]
+    if el.kind == "0":
+        why = "a 0-junction has one common effort, but its flows differ from bond to bond"
+    elif el.kind == "1":
+        why = "a 1-junction has one common flow, but its efforts differ from bond to bond"
+    else:
+        why = f"a {el.kind} has a different {what} at each of its ports"
+    return f"{el.kind} {el.name!r} has no single {what} ({why}); use {method}(bond) with one of its bonds {bonds}"
 
 
 def _tidy_matrix(m: sp.Matrix) -> sp.ImmutableMatrix:

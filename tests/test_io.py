@@ -65,9 +65,14 @@ def featured_graph() -> BondGraph:
 
 
 def component_graph() -> BondGraph:
-    """Two instances of a geared stage: dotted element names and ends like ``a.G.p1``."""
+    """Two instances of a geared stage: dotted element names and ends like ``a.G.p1``.
+
+    The stage's inertia takes its default state symbol, named after the element, so that the
+    instances get their own states (``f_a_J``, ``f_c_J``): an explicit ``state="w"`` would be
+    one state symbol for two elements, an error.
+    """
     stage = Builder("stage")
-    stage.add(OneJunction("w_in"), TF("G"), OneJunction("w_out"), I("J", state="w"))
+    stage.add(OneJunction("w_in"), TF("G"), OneJunction("w_out"), I("J"))
     stage.bond("w_in", "G.p1")
     stage.bond("G.p2", "w_out")
     stage.bond("w_out", "J")
