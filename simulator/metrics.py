@@ -41,12 +41,17 @@ __all__ = [
     "ShiftMetrics",
     "clutch_energy",
     "clutch_power",
+    "completion",
     "compute_metrics",
     "constraint_violations",
+    "failure_reasons",
     "frequency_weighted",
     "friction_energy",
     "jerk",
     "jerk_filter_label",
+    "jerk_sampling_error",
+    "non_finite_metrics",
+    "oncoming_lock_failure",
     "output_torque_dip",
     "peak_abs",
     "peak_clutch_power",
@@ -157,6 +162,35 @@ def rms(time: Any, x: Any, window: tuple[float, float] | None = None) -> float:
 # ---------------------------------------------------------------------------------------------
 
 
+def jerk_sampling_error(dt: float, cutoff_hz: float = 10.0) -> str | None:
+    r"""Why a record sampled every ``dt`` seconds cannot be filtered at ``cutoff_hz`` for the jerk, or None.
+
+    The Butterworth cut-off must lie strictly below the Nyquist frequency :math:`1/(2\,dt)`;
+    call this before a simulation to refuse a sample time the jerk metric cannot use.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time [s], > 0.
+    cutoff_hz : float
+        Jerk filter cut-off [Hz].
+
+    Returns
+    -------
+    str or None
+        The message (cut-off, sample rate, Nyquist frequency and the largest usable ``dt``).
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        return f"the sample time must be a positive finite number [s], found {dt!r}"
+    if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
+        return f"the jerk cut-off must be a positive finite frequency [Hz], found {cutoff_hz!r}"
+    fs = 1.0 / dt
+    if cutoff_hz < fs / 2:
+        return None
+    return (f"jerk cut-off {cutoff_hz:g} Hz must be below the Nyquist frequency {fs / 2:g} Hz of the sample time "
+            f"{dt:g} s ({fs:g} Hz sample rate); use a sample time below {1 / (2 * cutoff_hz):g} s")
+
+
 def jerk_filter_label(cutoff_hz: float, order: int = 2) -> str:
     """The jerk filter as reported in :attr:`ShiftMetrics.jerk_filter`: ``"butterworth-2 10 Hz zero-phase"``."""
     return f"butterworth-{order} {cutoff_hz:g} Hz zero-phase"
@@ -203,8 +237,9 @@ def jerk(
     """
     t, a = _arrays(time, acceleration, "jerk")
     tu, au, fs = _uniform(t, a, sample_rate_hz)
-    if not 0 < cutoff_hz < fs / 2:
-        raise MetricsError(f"jerk cut-off {cutoff_hz} Hz must be in (0, {fs / 2:g}) Hz (Nyquist at {fs:g} Hz)")
+    problem = jerk_sampling_error(1.0 / fs, cutoff_hz)
+    if problem:
+        raise MetricsError(problem)
     sos = sps.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
     # odd extension over ~30 filter time constants, so the edges carry no start-up transient
     padlen = min(max(3 * (2 * len(sos) + 1), math.ceil(3 * fs / cutoff_hz)), au.size - 1)
@@ -530,6 +565,91 @@ def constraint_violations(
 
 
 # ---------------------------------------------------------------------------------------------
+# completion: a failed shift is not a shift
+# ---------------------------------------------------------------------------------------------
+
+
+def _same_element(recorded: str, name: str) -> bool:
+    """``"gearbox.Cl1"`` and ``"Cl1"`` name the same element (a prefix of the recorded name is ignored)."""
+    return recorded == name or recorded.endswith("." + name) or name.endswith("." + recorded)
+
+
+def oncoming_lock_failure(results: Results, oncoming: str) -> str | None:
+    """Why the oncoming element of a shift is not locked at the end of the record, or None if it is.
+
+    The shift is complete when the last mode switch of ``oncoming`` (``"Cl1"`` or
+    ``"gearbox.Cl1"``) locked it: never locked, or broken loose again and still slipping at
+    the end, is a failed shift.
+
+    Parameters
+    ----------
+    results : Results
+        The run; its ``mode_switches`` carry ``element``, ``old``, ``new`` and ``time`` [s].
+    oncoming : str
+        The element the shift must lock.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"oncoming element Cl1 never locked within 3 s"``.
+    """
+    span = float(results.time[-1] - results.time[0])
+    own = [sw for sw in results.mode_switches if _same_element(sw.element, oncoming)]
+    locks = [sw for sw in own if sw.new == "locked"]
+    if not locks:
+        return f"oncoming element {oncoming} never locked within {span:g} s"
+    last = own[-1]
+    if last.new == "locked":
+        return None
+    return (f"oncoming element {oncoming} locked at {locks[-1].time:.3f} s but broke loose at {last.time:.3f} s and "
+            f"was still slipping at the end ({float(results.time[-1]):g} s)")
+
+
+def non_finite_metrics(values: Mapping[str, Any]) -> list[str]:
+    """Names of the metrics in ``values`` that are NaN or infinite (per-element ones as ``key.element``).
+
+    Booleans, strings and None are not metrics and are skipped.
+    """
+    bad = []
+    for key, value in values.items():
+        if isinstance(value, Mapping):
+            bad.extend(f"{key}.{k}" for k in non_finite_metrics(value))
+        elif isinstance(value, int | float | np.number) and not isinstance(value, bool | np.bool_):
+            if not math.isfinite(float(value)):
+                bad.append(key)
+    return bad
+
+
+def failure_reasons(results: Results, values: Mapping[str, Any], oncoming: str | None = None) -> list[str]:
+    """Every reason the shift of ``results`` with metrics ``values`` failed (empty: it completed).
+
+    The oncoming element did not end locked (:func:`oncoming_lock_failure`, when ``oncoming``
+    is given), or metrics are not finite (:func:`non_finite_metrics`): a NaN or infinite metric
+    is never reported as a number of a completed shift.
+    """
+    reasons = []
+    if oncoming is not None:
+        lock = oncoming_lock_failure(results, oncoming)
+        if lock:
+            reasons.append(lock)
+    bad = non_finite_metrics({k: v for k, v in values.items() if k not in ("completed", "failure_reason")})
+    if bad:
+        reasons.append(f"metric {bad[0]} is not a finite number" if len(bad) == 1
+                       else f"metrics {', '.join(bad)} are not finite numbers")
+    return reasons
+
+
+def completion(results: Results, values: Mapping[str, Any], oncoming: str | None = None) -> dict[str, Any]:
+    """``{"completed": bool, "failure_reason": str or None}`` for metrics ``values`` of ``results``.
+
+    For callers that add metrics after :func:`compute_metrics` (controller step times) or know
+    the oncoming element only then: ``metrics.update(completion(results, metrics, "Cl1"))``.
+    """
+    reasons = failure_reasons(results, values, oncoming)
+    return {"completed": not reasons, "failure_reason": "; ".join(reasons) if reasons else None}
+
+
+# ---------------------------------------------------------------------------------------------
 # the summary
 # ---------------------------------------------------------------------------------------------
 
@@ -562,6 +682,13 @@ class ShiftMetrics:
         Largest single-element friction power [W].
     jerk_filter : str
         The jerk filter, e.g. ``"butterworth-2 10 Hz zero-phase"``.
+    completed : bool
+        False for a failed shift: the oncoming element did not end locked
+        (:func:`oncoming_lock_failure`) or a metric is not finite (:func:`non_finite_metrics`).
+        The numbers of a failed shift describe the record, not a shift.
+    failure_reason : str or None
+        Why the shift failed (None when completed), e.g. ``"oncoming element Cl1 never locked
+        within 3 s"``.
     """
 
     torque_phase_s: float
@@ -577,6 +704,14 @@ class ShiftMetrics:
     solver_failures: int = 0
     peak_clutch_power_W: float = math.nan  # noqa: N815
     jerk_filter: str = ""
+    completed: bool = True
+    failure_reason: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.completed and self.failure_reason is not None:
+            raise MetricsError(f"a completed shift has no failure reason, found {self.failure_reason!r}")
+        if not self.completed and not self.failure_reason:
+            raise MetricsError("a failed shift (completed=False) needs a failure_reason saying why")
 
     def as_dict(self) -> dict[str, Any]:
         """The metrics as a plain dict with the field names as keys (JSON-ready apart from NaN)."""
@@ -594,6 +729,8 @@ class ShiftMetrics:
             "solver_failures": self.solver_failures,
             "peak_clutch_power_W": self.peak_clutch_power_W,
             "jerk_filter": self.jerk_filter,
+            "completed": self.completed,
+            "failure_reason": self.failure_reason,
         }
 
 
@@ -611,6 +748,7 @@ def compute_metrics(
     torque_reference_window_s: float = 0.1,
     sample_rate_hz: float | None = None,
     vdv_k: float = 1.0,
+    oncoming: str | None = None,
     **clutch_lookup: Any,
 ) -> ShiftMetrics:
     """All shift-quality metrics of one run.
@@ -640,6 +778,10 @@ def compute_metrics(
         Resampling rate for non-uniform records (jerk and VDV).
     vdv_k : float
         Axis multiplying factor of the VDV (1.4 for the ISO 2631-1 x-axis health assessment).
+    oncoming : str, optional
+        The element the shift must lock (default ``metadata["oncoming"]``); the shift is failed
+        (``completed`` False) when it does not end locked (:func:`oncoming_lock_failure`).
+        Without one only the finiteness of the metrics decides.
     **clutch_lookup
         ``power_templates``, ``pair_templates`` for :func:`clutch_power`.
 
@@ -682,7 +824,7 @@ def compute_metrics(
     if solver_failures is None:
         solver_failures = int(results.metadata.get("solver_failures", 0) or 0)
 
-    return ShiftMetrics(
+    values = dict(
         torque_phase_s=phase_duration(phases, "TORQUE"),
         speed_phase_s=phase_duration(phases, "SPEED"),
         shift_time_s=shift_time(phases),
@@ -697,3 +839,6 @@ def compute_metrics(
         peak_clutch_power_W=peak_p,
         jerk_filter=jerk_filter_label(jerk_cutoff_hz, jerk_filter_order),
     )
+    if oncoming is None:
+        oncoming = results.metadata.get("oncoming")
+    return ShiftMetrics(**values, **completion(results, values, oncoming))

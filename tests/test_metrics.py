@@ -1,6 +1,7 @@
 """simulator.metrics on synthetic signals with known answers."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -11,10 +12,14 @@ from simulator.metrics import (
     ShiftMetrics,
     clutch_energy,
     clutch_power,
+    completion,
     compute_metrics,
     constraint_violations,
     friction_energy,
     jerk,
+    jerk_sampling_error,
+    non_finite_metrics,
+    oncoming_lock_failure,
     output_torque_dip,
     phase_duration,
     shift_time,
@@ -79,8 +84,34 @@ def test_jerk_resamples_non_uniform_time_with_events():
 
 def test_jerk_cutoff_above_nyquist_is_an_error():
     t = np.arange(0, 1, 0.01)
-    with pytest.raises(MetricsError, match=r"cut-off 60.0 Hz must be in \(0, 50\) Hz"):
+    with pytest.raises(MetricsError, match=r"cut-off 60 Hz must be below the Nyquist frequency 50 Hz of the sample "
+                       r"time 0.01 s \(100 Hz sample rate\); use a sample time below 0.00833333 s"):
         jerk(t, np.zeros_like(t), cutoff_hz=60.0)
+
+
+def test_jerk_nyquist_figure_is_half_the_sample_rate():
+    """dt 50 ms: 20 Hz sampling, Nyquist 10 Hz (the message said 'Nyquist at 20 Hz')."""
+    t = np.arange(0, 1, 0.05)
+    with pytest.raises(MetricsError, match=r"Nyquist frequency 10 Hz of the sample time 0.05 s \(20 Hz sample rate\)"):
+        jerk(t, np.zeros_like(t), cutoff_hz=10.0)
+    assert jerk_sampling_error(0.05) == jerk_sampling_error(0.05, 10.0) is not None
+    assert jerk_sampling_error(0.049) is None
+
+
+@pytest.mark.parametrize(
+    ("dt", "cutoff", "match"),
+    [
+        (0.0, 10.0, r"sample time must be a positive finite number \[s\], found 0.0"),
+        (-0.01, 10.0, r"positive finite number \[s\], found -0.01"),
+        (math.inf, 10.0, r"found inf"),
+        (math.nan, 10.0, r"found nan"),
+        (0.01, 0.0, r"jerk cut-off must be a positive finite frequency \[Hz\], found 0.0"),
+        (0.1, 10.0, r"cut-off 10 Hz must be below the Nyquist frequency 5 Hz.*below 0.05 s"),
+    ],
+)
+def test_jerk_sampling_error_table(dt, cutoff, match):
+    problem = jerk_sampling_error(dt, cutoff)
+    assert problem is not None and re.search(match, problem), problem
 
 
 # --- VDV ------------------------------------------------------------------------------------
@@ -211,8 +242,9 @@ def test_compute_metrics_on_synthetic_shift():
     assert list(d) == [
         "torque_phase_s", "speed_phase_s", "shift_time_s", "peak_jerk_mps3", "rms_jerk_mps3", "vdv_mps175",
         "clutch_energy_J", "clutch_energy_by_element_J", "output_torque_dip_pct", "constraint_violations",
-        "solver_failures", "peak_clutch_power_W", "jerk_filter",
+        "solver_failures", "peak_clutch_power_W", "jerk_filter", "completed", "failure_reason",
     ]  # fmt: skip
+    assert d["completed"] is True and d["failure_reason"] is None
     assert d["torque_phase_s"] == pytest.approx(0.3)
     assert d["speed_phase_s"] == pytest.approx(0.5)
     assert d["shift_time_s"] == pytest.approx(0.8)
@@ -240,3 +272,69 @@ def test_compute_metrics_missing_signals():
     m = compute_metrics(r, vehicle_acceleration=None, output_torque=None, clutch_elements=())
     assert math.isnan(m.peak_jerk_mps3) and math.isnan(m.vdv_mps175) and math.isnan(m.output_torque_dip_pct)
     assert math.isnan(m.clutch_energy_J) and m.clutch_energy_by_element_J == {}
+
+
+# --- completion: a failed shift is a failed shift ------------------------------------------------
+
+
+def _with_switches(*switches):
+    r = _shift_results()
+    return Results(r.time, r.signals, units=r.units, phases=r.phases, metadata=r.metadata,
+                   mode_switches=[dict(time=t, element=e, old=o, new=n, reason="") for t, e, o, n in switches])
+
+
+def test_a_shift_whose_oncoming_element_never_locks_is_failed():
+    r = _with_switches((1.2, "Cl3", "locked", "slipping"))
+    m = compute_metrics(r, oncoming="Cl1")
+    assert m.completed is False
+    assert m.failure_reason == "oncoming element Cl1 never locked within 3 s"
+    assert m.as_dict()["completed"] is False
+    assert oncoming_lock_failure(r, "gearbox.Cl1") == "oncoming element gearbox.Cl1 never locked within 3 s"
+
+
+def test_the_oncoming_element_comes_from_the_metadata_and_may_carry_a_prefix():
+    r = _with_switches((1.2, "Cl3", "locked", "slipping"), (1.9, "gearbox.Cl1", "slipping", "locked"))
+    meta = Results(r.time, r.signals, units=r.units, phases=r.phases, mode_switches=r.mode_switches,
+                   metadata={**r.metadata, "oncoming": "Cl1"})
+    m = compute_metrics(meta)
+    assert m.completed and m.failure_reason is None
+    unlocked = Results(r.time, r.signals, units=r.units, phases=r.phases, metadata={"oncoming": "Cl1"})
+    assert not compute_metrics(unlocked).completed
+
+
+def test_an_oncoming_element_that_breaks_loose_again_is_a_failed_shift():
+    r = _with_switches((1.9, "Cl1", "slipping", "locked"), (2.4, "Cl1", "locked", "slipping"))
+    reason = compute_metrics(r, oncoming="Cl1").failure_reason
+    assert reason == ("oncoming element Cl1 locked at 1.900 s but broke loose at 2.400 s and was still slipping at "
+                      "the end (3 s)")
+    relocked = _with_switches((1.9, "Cl1", "slipping", "locked"), (2.4, "Cl1", "locked", "slipping"),
+                              (2.6, "Cl1", "slipping", "locked"))
+    assert compute_metrics(relocked, oncoming="Cl1").completed
+
+
+def test_a_non_finite_metric_fails_the_shift_and_is_named():
+    r = _shift_results()
+    m = compute_metrics(r, output_torque=None)
+    assert not m.completed
+    assert m.failure_reason == "metric output_torque_dip_pct is not a finite number"
+    both = compute_metrics(r, output_torque=None, oncoming="Cl1")
+    assert both.failure_reason == ("oncoming element Cl1 never locked within 3 s; metric output_torque_dip_pct is "
+                                   "not a finite number")
+
+
+def test_non_finite_metrics_looks_into_per_element_energies_and_skips_flags():
+    values = {"a": 1.0, "b": math.inf, "c": {"Cl1": 2.0, "Cl2": math.nan}, "completed": True, "n": 3,
+              "failure_reason": None, "jerk_filter": "x", "d": np.float64(np.nan)}
+    assert non_finite_metrics(values) == ["b", "c.Cl2", "d"]
+    assert completion(_shift_results(), {"x": 1.0}) == {"completed": True, "failure_reason": None}
+    assert completion(_shift_results(), {"x": math.nan})["failure_reason"] == "metric x is not a finite number"
+    two = completion(_shift_results(), {"x": math.nan, "y": -math.inf})
+    assert two["failure_reason"] == "metrics x, y are not finite numbers"
+
+
+def test_shift_metrics_flag_and_reason_must_agree():
+    nan = math.nan
+    with pytest.raises(MetricsError, match="needs a failure_reason"):
+        ShiftMetrics(nan, nan, nan, nan, nan, nan, nan, completed=False)
+    with pytest.raises(MetricsError, match="a completed shift has no failure reason"):
+        ShiftMetrics(1, 1, 1, 1, 1, 1, 1, failure_reason="x")
