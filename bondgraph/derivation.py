@@ -15,6 +15,7 @@ of the independent ones, this produces ``M = J^T diag(I) J`` and the input matri
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import networkx as nx
@@ -373,6 +374,8 @@ def _tidy(expr: sp.Expr, over: list[sp.Symbol]) -> sp.Expr:
     """
     if expr == 0 or expr.is_Atom:
         return expr
+    if _expanded_terms(expr) > _TIDY_MAX_TERMS:  # e.g. (x + 1)**9999: expanding would not end
+        return expr
     expanded = sp.expand(expr)
     try:
         parts = sp.collect(expanded, over, evaluate=False) if over else {sp.S.One: expanded}
@@ -385,6 +388,42 @@ def _tidy(expr: sp.Expr, over: list[sp.Symbol]) -> sp.Expr:
         else:
             out.append(monomial * sp.factor(coeff))
     return sp.Add(*out)
+
+
+_TIDY_MAX_TERMS = 2000
+"""Largest number of terms (an upper bound) the expansion in :func:`_tidy` may produce."""
+
+
+def _expanded_terms(expr: sp.Expr, cap: int = _TIDY_MAX_TERMS) -> int:
+    """An upper bound of the number of terms of ``expand(expr)`` (capped just above ``cap``).
+
+    Sums add, products multiply, a positive integer power ``b**n`` of a sum of ``t`` terms
+    has at most ``binomial(t + n - 1, n)``; everything else counts one.  Iterative, so any
+    depth is fine.
+    """
+    order, stack = [], [expr]
+    while stack:
+        e = stack.pop()
+        order.append(e)
+        if e.is_Add or e.is_Mul or (e.is_Pow and e.exp.is_Integer and e.exp > 0):
+            stack.extend(e.args)
+    terms: dict[sp.Basic, int] = {}
+    for e in reversed(order):
+        if e in terms:
+            continue
+        if e.is_Add:
+            n = sum(terms[a] for a in e.args)
+        elif e.is_Mul:
+            n = 1
+            for a in e.args:
+                n = min(n * terms[a], cap + 1)
+        elif e.is_Pow and e.exp.is_Integer and e.exp > 0:
+            t = terms[e.base]
+            n = 1 if t == 1 else min(math.comb(t + int(min(e.exp, 10 * cap)) - 1, t - 1), cap + 1)
+        else:
+            n = 1
+        terms[e] = min(n, cap + 1)
+    return terms[expr]
 
 
 def _exact_inverse(m: sp.Matrix) -> sp.Matrix:

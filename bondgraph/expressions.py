@@ -20,6 +20,7 @@ from __future__ import annotations
 import ast
 import math
 import numbers
+import re
 from collections.abc import Callable
 
 import sympy as sp
@@ -29,6 +30,11 @@ from .errors import ExpressionError
 __all__ = [
     "ALLOWED_FUNCTIONS",
     "CONDITION_FUNCTIONS",
+    "MAX_DEPTH",
+    "MAX_DIGITS",
+    "MAX_EXPONENT",
+    "MAX_LENGTH",
+    "NON_FINITE_NAMES",
     "as_expression",
     "expression_to_text",
     "parse_expression",
@@ -84,13 +90,23 @@ _COMPARE = {
     ast.NotEq: sp.Ne,
 }
 
-_MAX_LENGTH = 10_000
-_MAX_DEPTH = 100
+MAX_LENGTH = 10_000
+"""Longest expression text accepted [characters]."""
+MAX_DEPTH = 100
 """Deepest nesting of operations accepted (deeper input is rejected, not a RecursionError)."""
-_MAX_DIGITS = 10_000
-"""Largest number of digits an exact numeric power may produce (``9**9**9`` is rejected)."""
+MAX_DIGITS = 300
+"""Most decimal digits of an exact number, written or produced by a power (``10**9999`` and a
+5000-digit literal are rejected; doubles end near 1e308, and Python refuses to print integers
+of more than 4300 digits)."""
+MAX_EXPONENT = 100
+"""Largest absolute numeric exponent of a non-numeric base (``(x + 1)**9999`` is rejected: its
+expansion during derivation would not end)."""
+NON_FINITE_NAMES = frozenset({"nan", "NaN", "NAN", "inf", "Inf", "INF", "infinity", "Infinity", "oo", "zoo"})
+"""Names that stand for a non-finite number in some notation; rejected as symbol names, since a
+file's ``NaN`` must never become a symbol."""
 
 _NON_FINITE = (sp.zoo, sp.oo, -sp.oo, sp.nan)
+_LONG_NUMBER = re.compile(rf"\d{{{MAX_DIGITS + 1},}}")
 
 
 def _shorten(text: str, limit: int = 80) -> str:
@@ -124,8 +140,14 @@ def parse_expression(text: str, *, context: str = "expression") -> sp.Expr:
     """
     if not isinstance(text, str):
         raise ExpressionError(f"{context}: expected a string, found {type(text).__name__}")
-    if len(text) > _MAX_LENGTH:
-        raise ExpressionError(f"{context}: expression longer than {_MAX_LENGTH} characters")
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"{context}: expression longer than {MAX_LENGTH} characters ({len(text)})")
+    long_number = _LONG_NUMBER.search(text)
+    if long_number:
+        raise ExpressionError(
+            f"{context}: the number {_shorten(long_number.group(), 20)!r} has more than {MAX_DIGITS} digits "
+            f"({len(long_number.group())}); give a value within the range of a double"
+        )
     source = text.strip()
     try:
         tree = ast.parse(source, mode="eval")
@@ -144,7 +166,24 @@ def parse_expression(text: str, *, context: str = "expression") -> sp.Expr:
             f"{context}: {_shorten(text)!r} evaluates to an infinite or undefined value ({expr}); "
             "check for a division by zero or the logarithm of zero"
         )
+    _check_numbers(expr, f"{context}: {_shorten(text)!r}")
     return expr
+
+
+def _check_numbers(expr: sp.Basic, where: str) -> None:
+    """Raise unless every number of ``expr`` is finite, real-sized and of at most :data:`MAX_DIGITS` digits."""
+    if expr.has(*_NON_FINITE):
+        raise ExpressionError(f"{where} contains an infinite or undefined number; give a finite value")
+    for number in expr.atoms(sp.Number):
+        if number.is_Rational:
+            digits = max(math.log10(abs(number.p) or 1), math.log10(number.q))
+            if digits > MAX_DIGITS:
+                raise ExpressionError(
+                    f"{where} contains a number of about {digits:.0f} digits, more than {MAX_DIGITS}; "
+                    "give a value within the range of a double"
+                )
+        elif number.is_Float and not math.isfinite(float(number)):
+            raise ExpressionError(f"{where} contains the number {number:.3e}, too large for a double")
 
 
 class _Builder:
@@ -172,9 +211,9 @@ class _Builder:
 
     # --- numeric context -----------------------------------------------------------------
     def visit(self, node: ast.AST, depth: int) -> sp.Expr:
-        if depth > _MAX_DEPTH:
+        if depth > MAX_DEPTH:
             raise ExpressionError(
-                f"{self.context}: {_shorten(self.text)!r} is nested more than {_MAX_DEPTH} levels deep"
+                f"{self.context}: {_shorten(self.text)!r} is nested more than {MAX_DEPTH} levels deep"
             )
         depth += 1
         if isinstance(node, ast.Constant):
@@ -186,6 +225,11 @@ class _Builder:
                 raise self.fail(f"the boolean {node.id}")
             if node.id.startswith("_"):
                 raise self.fail(f"the name {node.id!r} (names may not start with '_')")
+            if node.id in NON_FINITE_NAMES:
+                raise ExpressionError(
+                    f"{self.context}: {node.id!r} in {_shorten(self.text)!r} stands for a non-finite number "
+                    "(NaN or infinity), which is not a valid value; give a finite number"
+                )
             return sp.Symbol(node.id)
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             left, right = self.visit(node.left, depth), self.visit(node.right, depth)
@@ -222,13 +266,21 @@ class _Builder:
         return sp.Float(value)
 
     def check_power(self, base: sp.Expr, exponent: sp.Expr) -> None:
+        if exponent.is_Number and not base.is_Number and abs(exponent) > MAX_EXPONENT:
+            raise ExpressionError(
+                f"{self.context}: the power ({_shorten(str(base), 40)})**{exponent} in {_shorten(self.text)!r} has an "
+                f"exponent above {MAX_EXPONENT} (bondgraph.expressions.MAX_EXPONENT); its expansion would not end"
+            )
         if not (base.is_Rational and exponent.is_Rational):
             return
         if base in (0, 1, -1):
             return
         size = max(abs(base.p), abs(base.q))
-        if abs(exponent) * math.log10(size) > _MAX_DIGITS:
-            raise self.fail(f"the power {base}**{exponent} (more than {_MAX_DIGITS} digits)")
+        if abs(exponent) * math.log10(size) > MAX_DIGITS:
+            raise ExpressionError(
+                f"{self.context}: the power {base}**{exponent} in {_shorten(self.text)!r} has more than {MAX_DIGITS} "
+                "digits (bondgraph.expressions.MAX_DIGITS); give a value within the range of a double"
+            )
 
     def call(self, node: ast.Call, depth: int) -> sp.Expr:
         if not isinstance(node.func, ast.Name):
@@ -259,9 +311,9 @@ class _Builder:
 
     # --- condition context ---------------------------------------------------------------
     def condition(self, node: ast.AST, depth: int) -> sp.Basic:
-        if depth > _MAX_DEPTH:
+        if depth > MAX_DEPTH:
             raise ExpressionError(
-                f"{self.context}: {_shorten(self.text)!r} is nested more than {_MAX_DEPTH} levels deep"
+                f"{self.context}: {_shorten(self.text)!r} is nested more than {MAX_DEPTH} levels deep"
             )
         depth += 1
         if isinstance(node, ast.Constant) and isinstance(node.value, bool):
@@ -303,15 +355,22 @@ def as_expression(value: object, *, context: str = "value") -> sp.Expr:
     """Turn a user value (number, string, sympy expression) into a sympy expression.
 
     Strings go through :func:`parse_expression`; numbers become exact sympy numbers where
-    they are integers; sympy objects pass unchanged.
+    they are integers; sympy objects pass unchanged.  Non-finite numbers (NaN, infinities,
+    ``zoo``), numbers beyond a double and exact numbers of more than :data:`MAX_DIGITS` digits
+    are an :class:`~bondgraph.errors.ExpressionError`, whatever their form.
     """
     if isinstance(value, sp.Basic):
+        _check_numbers(value, context)
         return value
     if isinstance(value, bool):
         raise ExpressionError(f"{context}: expected a number or an expression, found a bool")
     if isinstance(value, numbers.Integral):
-        return sp.Integer(int(value))
+        value = sp.Integer(int(value))
+        _check_numbers(value, context)
+        return value
     if isinstance(value, numbers.Real):
+        if not math.isfinite(float(value)):
+            raise ExpressionError(f"{context}: the number {value!r} is not finite; give a finite value")
         return sp.Float(float(value))
     if isinstance(value, str):
         return parse_expression(value, context=context)

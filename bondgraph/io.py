@@ -42,14 +42,28 @@ version, malformed bond end, ...) are all collected and raised together as one
 :class:`~bondgraph.errors.ElementError`, and structural problems of the graph
 :class:`~bondgraph.errors.GraphValidationError` (from :class:`~bondgraph.graph.BondGraph`
 validation).  Every message names the element and field concerned.
+
+Limits: a file is data from outside, so reading one is bounded, and every bound is an error
+naming the file (and the element and field where there is one), raised before any work
+that the bound protects: at most :data:`MAX_DOCUMENT_CHARS` characters, nesting at most
+:data:`MAX_NESTING` levels deep, at most :data:`MAX_VALUES` values *after* YAML aliases are
+expanded (a "billion laughs" file of a few hundred bytes is refused while it is composed,
+before anything is built from it), no alias that contains itself, and no non-finite or
+oversized number: JSON ``NaN``/``Infinity`` tokens, YAML ``.nan``/``.inf``, numbers that
+overflow a double (``1.0e+400``) and integers of more than
+:data:`~bondgraph.expressions.MAX_DIGITS` digits are errors, never a symbol ``nan`` or a
+Python conversion error.  Expressions have the limits of
+:func:`~bondgraph.expressions.parse_expression`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import re
+import reprlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -59,11 +73,14 @@ import yaml
 
 from .elements import GY, TF, C, Element, I, OneJunction, OnePort, R, Se, Sf, Switched, ZeroJunction
 from .errors import ElementError, ExpressionError, GraphValidationError, _ProblemListError
-from .expressions import expression_to_text, parse_expression
+from .expressions import MAX_DIGITS, expression_to_text, parse_expression
 from .graph import Bond, BondGraph, PortRef
 
 __all__ = [
     "FORMAT",
+    "MAX_DOCUMENT_CHARS",
+    "MAX_NESTING",
+    "MAX_VALUES",
     "VERSION",
     "FileFormatError",
     "dumps",
@@ -78,6 +95,14 @@ FORMAT = "bondshift.bondgraph"
 """Value of the ``format`` key of every bond-graph file."""
 VERSION = 1
 """The schema version written by :func:`to_dict` (and the only one :func:`from_dict` reads)."""
+
+
+MAX_DOCUMENT_CHARS = 20_000_000
+"""Largest bond-graph file read [characters] (a rigid chain of 1000 inertias takes about 0.3 MB)."""
+MAX_NESTING = 64
+"""Deepest nesting of mappings and lists in a file (the schema needs 6 levels)."""
+MAX_VALUES = 1_000_000
+"""Most values (scalars, lists, mappings) in a file, counted after YAML aliases are expanded."""
 
 
 class FileFormatError(_ProblemListError):
@@ -113,13 +138,163 @@ _END_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(\.[A-Za-z][A-Za-z0-9_]*)*$")
 _SUFFIXES = {".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 4, 4, 50, 50
+_REPR.maxlong = 40
+
+
+def _brief(value: object) -> str:
+    """``repr(value)``, bounded whatever the size of ``value`` (strings, lists and mappings shortened)."""
+    return _REPR.repr(value)
+
+
 def _describe(value: object) -> str:
-    """``"the int 3"``-style description of a value found in a file."""
+    """``"the int 3"``-style description of a value found in a file (bounded, whatever its size)."""
     if value is None:
         return "nothing (null)"
-    text = repr(value)
+    if isinstance(value, _BadNumber):
+        return f"the number {value} ({value.reason})"
+    text = _REPR.repr(value)
     text = text if len(text) <= 60 else text[:57] + "..."
     return f"the {type(value).__name__} {text}"
+
+
+class _BadNumber:
+    """A number of a file that may not be used (non-finite or too long), kept to be reported in context."""
+
+    __slots__ = ("reason", "text")
+
+    def __init__(self, text: str, reason: str):
+        self.text = text if len(text) <= 24 else f"{text[:12]}...{text[-6:]} ({len(text)} characters)"
+        self.reason = reason
+
+    def __repr__(self) -> str:
+        return self.text
+
+    __str__ = __repr__
+
+
+_NOT_FINITE = "not a finite number"
+_TOO_LONG = f"more than {MAX_DIGITS} digits"
+
+
+def _json_constant(token: str) -> _BadNumber:
+    return _BadNumber(token, _NOT_FINITE)  # NaN, Infinity, -Infinity
+
+
+def _json_float(text: str) -> float | _BadNumber:
+    if len(text) > MAX_DIGITS + 20:
+        return _BadNumber(text, _TOO_LONG)
+    value = float(text)
+    return value if math.isfinite(value) else _BadNumber(text, f"{_NOT_FINITE} (beyond the range of a double)")
+
+
+def _json_int(text: str) -> int | _BadNumber:
+    return _BadNumber(text, _TOO_LONG) if len(text.lstrip("-")) > MAX_DIGITS else int(text)
+
+
+class _DocumentLimitError(Exception):
+    """Internal: a document exceeds a limit of this module; the message says which."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with this module's limits: nesting, values after alias expansion, numbers."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                mark = self.peek_event().start_mark
+                raise _DocumentLimitError(
+                    f"the document is nested more than {MAX_NESTING} levels deep (line {mark.line + 1}); "
+                    "a bond-graph file needs 6"
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_document(self):
+        node = super().compose_document()
+        _check_expanded_size(node)
+        return node
+
+    def construct_yaml_int(self, node):
+        digits = sum(ch.isdigit() for ch in node.value)
+        if digits > MAX_DIGITS:
+            return _BadNumber(node.value, _TOO_LONG)
+        return super().construct_yaml_int(node)
+
+    def construct_yaml_float(self, node):
+        value = super().construct_yaml_float(node)
+        return value if math.isfinite(value) else _BadNumber(node.value, _NOT_FINITE)
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+_BoundedLoader.add_constructor("tag:yaml.org,2002:float", _BoundedLoader.construct_yaml_float)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _check_expanded_size(root: yaml.Node | None) -> None:
+    """Raise :class:`_DocumentLimitError` if ``root`` expands (aliases copied out) to more than :data:`MAX_VALUES`.
+
+    Each distinct node is visited once (sizes are memoised), so a billion-laughs document is
+    measured in the time of its text.
+    """
+    if root is None:
+        return
+    size: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            on_path.discard(key)
+            size[key] = 1 + sum(size[id(c)] for c in _children(node))
+            if size[key] > MAX_VALUES:
+                raise _DocumentLimitError(
+                    f"the document expands to more than {MAX_VALUES} values through its aliases (*name) "
+                    f"(line {node.start_mark.line + 1}); write the values out or use fewer aliases"
+                )
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise _DocumentLimitError(
+                f"an alias contains itself (line {node.start_mark.line + 1}); a bond-graph file is a tree"
+            )
+        on_path.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in size)
+
+
+def _check_data_size(data: object) -> None:
+    """Raise :class:`_DocumentLimitError` if parsed JSON ``data`` is nested or sized beyond the limits."""
+    count = 0
+    stack = [(data, 1)]
+    while stack:
+        value, depth = stack.pop()
+        count += 1
+        if depth > MAX_NESTING:
+            raise _DocumentLimitError(f"the document is nested more than {MAX_NESTING} levels deep; a bond-graph "
+                                      "file needs 6")
+        if count > MAX_VALUES:
+            raise _DocumentLimitError(f"the document has more than {MAX_VALUES} values")
+        if isinstance(value, dict):
+            stack.extend((v, depth + 1) for v in value.values())
+        elif isinstance(value, list):
+            stack.extend((v, depth + 1) for v in value)
 
 
 # --- writing ----------------------------------------------------------------------------------
@@ -315,21 +490,45 @@ def loads(text: str, format: str = "json", *, source: str | None = None) -> Bond
         See :func:`from_dict`; text that is not valid JSON/YAML is a :class:`FileFormatError`.
     """
     where = source or f"{format} text"
-    if format == "json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise FileFormatError(
-                [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"], where
-            ) from None
-    elif format == "yaml":
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise FileFormatError([f"not valid YAML: {' '.join(str(exc).split())}"], where) from None
-    else:
+    if format not in ("json", "yaml"):
         raise FileFormatError([f"unknown format {format!r}; expected 'json' or 'yaml'"], where)
+    if len(text) > MAX_DOCUMENT_CHARS:
+        raise FileFormatError(
+            [f"the document has {len(text)} characters, more than {MAX_DOCUMENT_CHARS} "
+             "(bondgraph.io.MAX_DOCUMENT_CHARS)"],
+            where,
+        )
+    try:
+        data = _parse_json(text) if format == "json" else _parse_yaml(text)
+    except _DocumentLimitError as exc:
+        raise FileFormatError([str(exc)], where) from None
+    except json.JSONDecodeError as exc:
+        raise FileFormatError([f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"], where) from None
+    except yaml.YAMLError as exc:
+        raise FileFormatError([f"not valid YAML: {' '.join(str(exc).split())[:300]}"], where) from None
     return from_dict(data, source=where)
+
+
+def _parse_json(text: str) -> object:
+    try:
+        data = json.loads(text, parse_constant=_json_constant, parse_float=_json_float, parse_int=_json_int)
+    except RecursionError:
+        raise _DocumentLimitError(f"the document is nested more than {MAX_NESTING} levels deep") from None
+    _check_data_size(data)
+    return data
+
+
+_DEEP_FLOW = re.compile(rf"(?:[\[{{]\s*){{{MAX_NESTING + 1}}}")
+
+
+def _parse_yaml(text: str) -> object:
+    if _DEEP_FLOW.search(text):  # the scanner is slow on thousands of open brackets: refuse them first
+        raise _DocumentLimitError(f"the document is nested more than {MAX_NESTING} levels deep (a run of brackets)")
+    loader = _BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def load(path: str | os.PathLike) -> BondGraph:
@@ -356,6 +555,10 @@ def load(path: str | os.PathLike) -> BondGraph:
     """
     path = Path(path)
     fmt = _format_of(path)
+    size = path.stat().st_size
+    if size > 4 * MAX_DOCUMENT_CHARS:  # UTF-8 takes at most 4 bytes a character; loads checks the characters
+        raise FileFormatError([f"the file has {size} bytes, far more than a bond-graph file (at most "
+                               f"{MAX_DOCUMENT_CHARS} characters, bondgraph.io.MAX_DOCUMENT_CHARS)"], str(path))
     raw = path.read_bytes()
     try:
         text = raw.decode("utf-8")
@@ -395,6 +598,17 @@ def from_dict(data: object, *, source: str | None = None) -> BondGraph:
     """
     reader = _Reader(source)
     return reader.read(data)
+
+
+def _unusable_number(value: object) -> str:
+    """Why ``value`` (read from a file) is a number that may not be used, or ``""``."""
+    if isinstance(value, _BadNumber):
+        return f"the number {value} is {value.reason}"
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"the number {value!r} is {_NOT_FINITE}"
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() * math.log10(2) > MAX_DIGITS:
+        return f"an integer of about {value.bit_length() * math.log10(2):.0f} digits has {_TOO_LONG}"
+    return ""
 
 
 class _SkipError(Exception):
@@ -448,7 +662,7 @@ class _Reader:
     def header(self, data: Mapping) -> None:
         unknown = [k for k in data if k not in _TOP_LEVEL]
         if unknown:
-            self.problem(f"unknown top-level key(s) {unknown}; the keys are {list(_TOP_LEVEL)}")
+            self.problem(f"unknown top-level key(s) {_brief(unknown)}; the keys are {list(_TOP_LEVEL)}")
         fmt = data.get("format")
         if fmt != FORMAT:
             self.problem(
@@ -461,7 +675,7 @@ class _Reader:
         elif not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
             newer = isinstance(version, int) and not isinstance(version, bool) and version > VERSION
             self.problem(
-                f"'version' {version!r} is not supported; this version of bondshift reads version {VERSION}"
+                f"'version' {_brief(version)} is not supported; this version of bondshift reads version {VERSION}"
                 + (" (the file was written by a newer bondshift: upgrade)" if newer else "")
             )
 
@@ -479,7 +693,7 @@ class _Reader:
             if el is None:
                 continue
             if el.name in out:
-                self.problem(f"element {index + 1}: the name {el.name!r} is used twice; names must be unique")
+                self.problem(f"element {index + 1}: the name {_brief(el.name)} is used twice; names must be unique")
                 continue
             out[el.name] = el
         return out
@@ -491,15 +705,15 @@ class _Reader:
             return None
         name = item.get("name")
         if "name" not in item:
-            self.problem(f"{label} (kind {item.get('kind')!r}): 'name' is missing")
+            self.problem(f"{label} (kind {_brief(item.get('kind'))}): 'name' is missing")
             return None
         if not isinstance(name, str):
             self.problem(f"{label}: 'name' must be a string, found {_describe(name)}")
             return None
-        kind = self.kind(item, f"{label} ({name!r})", None)
+        kind = self.kind(item, f"{label} ({_brief(name)})", None)
         if kind is None:
             return None
-        where = f"{kind} {name!r}"
+        where = f"{kind} {_brief(name)}"
         fields = {k: v for k, v in item.items() if k not in ("name", "kind")}
         try:
             kwargs = self.fields(kind, fields, where, name)
@@ -519,9 +733,9 @@ class _Reader:
             self.problem(f"{label}: 'kind' is missing; expected one of {list(allowed or _KINDS)}")
             return None
         raw = item["kind"]
-        kind = _ALIASES.get(raw, raw) if isinstance(raw, (str, int)) and not isinstance(raw, bool) else raw
+        kind = _ALIASES.get(raw, raw) if isinstance(raw, (str, int)) and not isinstance(raw, bool) else None
         if kind not in _KINDS or (allowed is not None and kind not in allowed):
-            self.problem(f"{label}: unknown kind {raw!r}; expected one of {list(allowed or _KINDS)}")
+            self.problem(f"{label}: unknown kind {_brief(raw)}; expected one of {list(allowed or _KINDS)}")
             return None
         return kind
 
@@ -531,7 +745,7 @@ class _Reader:
         unknown = [k for k in fields if k not in spec]
         if unknown:
             known = ", ".join(spec) if spec else "none besides 'name' and 'kind'"
-            self.problem(f"{where}: unknown field(s) {unknown}; the fields of {kind} are: {known}")
+            self.problem(f"{where}: unknown field(s) {_brief(unknown)}; the fields of {kind} are: {known}")
             bad = True
         out: dict[str, Any] = {}
         for field, value in fields.items():
@@ -542,6 +756,12 @@ class _Reader:
             if value is None:
                 continue  # an explicit null means "default", like an omitted field
             if ftype == _EXPR:
+                unusable = _unusable_number(value)
+                if unusable:
+                    self.expression_problems.append(f"{context}: {unusable}; give a finite value within the range "
+                                                    "of a double")
+                    bad = True
+                    continue
                 if isinstance(value, bool) or not isinstance(value, (str, int, float)):
                     self.problem(f"{where}, field {field!r}: expected an expression as text, found {_describe(value)}")
                     bad = True
@@ -589,7 +809,7 @@ class _Reader:
         out: dict[str, Element] = {}
         ok = True
         for mode, item in value.items():
-            label = f"{where}, mode {mode!r}"
+            label = f"{where}, mode {_brief(mode)}"
             if not isinstance(mode, str):
                 self.problem(f"{label}: a mode name must be a string, found {_describe(mode)} (quote it in YAML)")
                 ok = False
@@ -600,7 +820,7 @@ class _Reader:
                 continue
             if "name" in item and item["name"] != name:
                 self.problem(
-                    f"{label}: 'name' {item['name']!r} differs from the switched element's name; "
+                    f"{label}: 'name' {_brief(item['name'])} differs from the switched element's name; "
                     "a mode takes the name of its element, remove 'name'"
                 )
                 ok = False
@@ -637,10 +857,10 @@ class _Reader:
             if not isinstance(name, str) or not name:
                 self.problem(f"{label}: 'name' must be a non-empty string, found {_describe(name)}")
                 continue
-            label = f"bond {name!r}"
+            label = f"bond {_brief(name)}"
             unknown = [k for k in item if k not in ("name", "tail", "head")]
             if unknown:
-                self.problem(f"{label}: unknown field(s) {unknown}; the fields of a bond are: name, tail, head")
+                self.problem(f"{label}: unknown field(s) {_brief(unknown)}; the fields of a bond are: name, tail, head")
             ends = []
             for end in ("tail", "head"):
                 if end not in item:
@@ -659,7 +879,7 @@ class _Reader:
         expected = "expected 'element', 'element.port' or a mapping {element: ..., port: ...}"
         if isinstance(value, str):
             if not _END_PATTERN.match(value):
-                self.problem(f"{label}: malformed bond end {value!r}; {expected}")
+                self.problem(f"{label}: malformed bond end {_brief(value)}; {expected}")
                 return None
             return _resolve(value, elements)
         if isinstance(value, Mapping):
@@ -667,7 +887,7 @@ class _Reader:
             element = value.get("element")
             port = value.get("port")
             if unknown or not isinstance(element, str) or not element or not (port is None or isinstance(port, str)):
-                self.problem(f"{label}: malformed bond end {value!r}; {expected} (element and port as strings)")
+                self.problem(f"{label}: malformed bond end {_brief(value)}; {expected} (element and port as strings)")
                 return None
             if "port" not in value:
                 return _resolve(element, elements) if element in elements else PortRef(element, None)
@@ -684,7 +904,7 @@ class _Reader:
             if not isinstance(name, str):
                 self.problem(f"'ports': a port name must be a string, found {_describe(name)}")
                 continue
-            ref = self.end(end, elements, f"port {name!r}")
+            ref = self.end(end, elements, f"port {_brief(name)}")
             if ref is not None:
                 out[name] = ref
         return out

@@ -52,7 +52,7 @@ ACCEPTED = [
     ("Piecewise((1, Eq(f, 0)), (0, True))", sp.Piecewise((1, sp.Eq(f, 0)), (0, True))),
     ("Piecewise((1, f != 0), (0, True))", sp.Piecewise((1, sp.Ne(f, 0)), (0, True))),
     ("e/R_d", e / sp.Symbol("R_d")),
-    ("I + oo", sp.Symbol("I") + sp.Symbol("oo")),  # plain symbols, not sympy's I and oo
+    ("I + ooh", sp.Symbol("I") + sp.Symbol("ooh")),  # plain symbols, not sympy's I (oo itself is rejected)
 ]
 
 
@@ -105,7 +105,7 @@ REJECTED = [
     ("Min()", "infinite or undefined"),
     ("1e400", "too large for a double"),
     ("sqrt(-1)", "complex value"),
-    ("9**9**9", "more than 10000 digits"),
+    ("9**9**9", "more than 300 digits"),
     ("-" * 200 + "x", "nested more than"),
     ("(" * 300 + "x" + ")" * 300, "nested|cannot parse"),
     ("x +", "cannot parse"),
