@@ -100,8 +100,8 @@ def simulate(
     from .shift_command import run_shift_command
 
     if calibration is None:
-        run_shift_command(ctx, [controller], controller_param="controller", scenario_path=scenario, out=out,
-                          as_json=as_json, single=True)
+        _exit_if_failed(run_shift_command(ctx, [controller], controller_param="controller", scenario_path=scenario,
+                                          out=out, as_json=as_json, single=True))
         return
     # run_shift_command takes its settings from the scenario file only: the same steps, with the
     # calibrated settings of the shift laid over the file's (bondshift.calibration).
@@ -132,10 +132,24 @@ def simulate(
                              label=f"{label}calibration {Path(calibration).name}")
     if as_json:
         typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
+        _exit_if_failed(result)
         return
     typer.echo(f"calibration {calibration}: {the_scenario.from_gear}->{the_scenario.to_gear} {chosen.describe()}")
     typer.echo(result.table())
     typer.echo(f"wrote {len(result.files)} files to {out}/")
+    _exit_if_failed(result)
+
+
+EXIT_FAILED_SHIFT = 1
+"""Exit status of ``simulate``/``compare`` when a run's shift failed (its files and table are still written)."""
+
+
+def _exit_if_failed(result) -> None:
+    """One line on stderr and exit status 1 when a shift of ``result`` (a Comparison) failed."""
+    line = result.failure_line()
+    if line:
+        typer.echo(line, err=True)
+        raise typer.Exit(EXIT_FAILED_SHIFT)
 
 
 @app.command()
@@ -161,7 +175,8 @@ def compare(
     from .shift_command import run_shift_command
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
-    run_shift_command(ctx, names, controller_param="controllers", scenario_path=scenario, out=out, as_json=as_json)
+    _exit_if_failed(run_shift_command(ctx, names, controller_param="controllers", scenario_path=scenario, out=out,
+                                      as_json=as_json))
 
 
 def _profile_names() -> str:

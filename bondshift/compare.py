@@ -417,9 +417,25 @@ class Comparison:
             row = f"{k:24s}"
             for run in self.runs.values():
                 v = run.metrics.get(k)
-                row += f"{v:12.3g}" if isinstance(v, (int, float)) and v is not None else f"{'-':>12s}"
+                finite = isinstance(v, (int, float)) and math.isfinite(v)
+                row += f"{v:12.3g}" if finite else f"{'-':>12s}"
             lines.append(row)
+        lines.append(f"{'completed':24s}" + "".join(
+            f"{('no' if r.metrics.get('completed') is False else 'yes'):>12s}" for r in self.runs.values()))
         return "\n".join(lines)
+
+    def failures(self) -> dict[str, str]:
+        """Controller name -> why its shift failed, for the runs whose shift did not complete."""
+        return {n: str(r.metrics.get("failure_reason") or "failed") for n, r in self.runs.items()
+                if r.metrics.get("completed") is False}
+
+    def failure_line(self) -> str | None:
+        """One line naming every failed shift and why (None when all completed)."""
+        failed = self.failures()
+        if not failed:
+            return None
+        what = "; ".join(f"{n}: {reason}" for n, reason in failed.items())
+        return f"failed shift {_shift_name(self.scenario)}: {what}"
 
     def description(self) -> dict[str, Any]:
         """The scenario as the ``scenario`` object of ``metrics.json`` (fields, name, controller settings)."""
@@ -474,6 +490,7 @@ def compare(
         For an unknown controller or bad settings (before any simulation).
     """
     from gearbox_models.shift_table import shift_elements_of_shift
+    from simulator.metrics import completion
 
     names = list(controllers)
     if not names:
@@ -492,6 +509,7 @@ def compare(
             value = getattr(controller, key, None)
             if value is not None:
                 run.metrics[key] = value
+        run.metrics.update(completion(run.results, run.metrics, oncoming))  # a failed shift says so
         runs[n] = _with_target(run, controller, oncoming)
     result = Comparison(scenario, runs, [], checked, label)
     if out_dir is not None:

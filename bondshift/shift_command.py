@@ -62,7 +62,7 @@ def _controller_names(command_names: Sequence[str], from_command_line: bool, fil
 
 
 def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, controller_param: str,
-                      scenario_path: str | None, out: str, as_json: bool, single: bool = False) -> None:
+                      scenario_path: str | None, out: str, as_json: bool, single: bool = False):
     """Simulate, write the files and print the result of ``simulate`` / ``compare``.
 
     Parameters
@@ -81,6 +81,11 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
         Print the metrics document as JSON (no table, no progress).
     single : bool
         The command runs exactly one controller (``simulate``).
+
+    Returns
+    -------
+    bondshift.compare.Comparison
+        What ran (the caller tells failed shifts by :meth:`~bondshift.compare.Comparison.failure_line`).
 
     Raises
     ------
@@ -105,6 +110,7 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
                          label=file.name if file is not None else None)
     if as_json:
         typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
-        return
+        return result
     typer.echo(result.table())
     typer.echo(f"wrote {len(result.files)} files to {out}/")
+    return result

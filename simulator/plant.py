@@ -33,7 +33,7 @@ from bondgraph import BondGraph, C, I, OnePort
 from codegen import make_functions
 from codegen.sx import to_sx
 
-__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "IntegrationError", "ModePlant"]
+__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "IntegrationError", "ModePlant", "PlantConventionError"]
 
 SLIP_EPSILON = 1e-9
 """Offset [rad/s] selecting the one-sided limit of a friction law at zero slip."""
@@ -41,6 +41,32 @@ SLIP_EPSILON = 1e-9
 
 class IntegrationError(RuntimeError):
     """The plant integrator cannot meet its tolerance (a discontinuous right-hand side)."""
+
+
+class PlantConventionError(ValueError):
+    """A switchable element or friction law that breaks the sign convention the plant relies on.
+
+    Attributes
+    ----------
+    element : str
+        The element.
+    """
+
+    def __init__(self, element: str, message: str) -> None:
+        super().__init__(message)
+        self.element = element
+
+
+CONVENTION = (
+    "a switchable element's mode 'slipping' is an effort source whose effort is exactly its torque signal "
+    "(e.g. Se('Cl1', effort='tau_Cl1', signals=['tau_Cl1'])), its mode 'locked' a zero flow source (Sf(flow=0)), "
+    "and its friction law phi(slip, capacity) >= 0 for slip > 0, capacity >= 0 (a positive torque opposes a "
+    "positive slip, so the dissipation tau * slip is never negative)"
+)
+"""The convention of :class:`HybridPlant` (the plant applies ``tau = sign(slip) * phi(|slip|, capacity)``)."""
+
+_CHECK_SLIPS = (SLIP_EPSILON, 1e-3, 0.1, 1.0, 10.0, 100.0, 1000.0)  # [rad/s]
+_CHECK_CAPACITIES = (0.0, 1.0, 100.0, 1e4)  # [N m]
 
 
 @dataclass(frozen=True)
@@ -124,6 +150,9 @@ class HybridPlant:
         if missing:
             raise ValueError(f"no friction law for switchable element(s) {missing}; give one for each")
         self.friction = {e: friction[e] for e in self.elements}
+        for e in self.elements:
+            _check_modes(e, graph.elements[e])
+            _check_friction(e, self.friction[e])
         self.parameters = dict(parameters)
         self.external_inputs = tuple(external_inputs)
         self.rtol, self.atol = rtol, atol
@@ -167,6 +196,45 @@ class HybridPlant:
         if key not in self._modes:
             self._modes[key] = ModePlant(self, key)
         return self._modes[key]
+
+
+def _check_modes(name: str, element) -> None:
+    """Refuse a switchable element whose modes are not the ones the plant applies (:data:`CONVENTION`)."""
+    from bondgraph import Se, Sf
+
+    modes = getattr(element, "modes", {})
+    slipping, locked = modes.get(HybridPlant.SLIPPING), modes.get(HybridPlant.LOCKED)
+    if not isinstance(slipping, Se) or not isinstance(locked, Sf):
+        raise PlantConventionError(name, f"switchable element {name!r} has modes {dict(modes)!r}; the plant needs "
+                                   f"{CONVENTION}")
+    signals = list(slipping.signal_symbols())
+    effort = slipping.value
+    if len(signals) != 1 or sp.simplify(effort - signals[0]) != 0:
+        found = f"effort {effort}" + (f" of signal {signals[0]}" if len(signals) == 1 else f", signals {signals}")
+        raise PlantConventionError(
+            name, f"switchable element {name!r}: its slipping mode has {found}, but the plant sets the effort to the "
+            f"friction torque itself, so it must be exactly one torque signal (write the sign into the friction law "
+            f"or the bond orientation, not the effort); convention: {CONVENTION}")
+    if sp.sympify(locked.value) != 0:
+        raise PlantConventionError(name, f"switchable element {name!r}: its locked mode imposes the flow "
+                                   f"{locked.value}, not 0; convention: {CONVENTION}")
+
+
+def _check_friction(name: str, spec: FrictionSpec) -> None:
+    """Refuse a friction law that is negative or not finite on a grid of slips and capacities (it creates energy)."""
+    w, c = ca.SX.sym("w"), ca.SX.sym("c")
+    law = ca.Function("law", [w, c], [to_sx(spec.torque, {spec.slip: w, spec.capacity: c})])
+    for cap in _CHECK_CAPACITIES:
+        for slip in _CHECK_SLIPS:
+            value = float(law(slip, cap))
+            if not (np.isfinite(value) and value >= 0.0):
+                raise PlantConventionError(
+                    name, f"friction law of {name!r} gives {value:g} N m at slip {slip:g} rad/s and capacity {cap:g} "
+                    f"N m ({spec.torque}); it must be finite and >= 0 there: a positive torque opposes a positive "
+                    "slip, so tau * slip >= 0 (flip the law's sign)")
+    if not (np.isfinite(spec.static_ratio) and spec.static_ratio > 0):
+        raise PlantConventionError(name, f"friction of {name!r} has static_ratio {spec.static_ratio!r}; it must be a "
+                                   "positive number (static over dynamic capacity)")
 
 
 def _number(expr: sp.Expr, values: Mapping[str, float], element: str) -> float:
