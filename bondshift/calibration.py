@@ -421,11 +421,9 @@ def save_calibration(calibration: Calibration, path: str | os.PathLike) -> Path:
         text = _toml(data)
     else:
         raise CalibrationError(f"{out.name}: a calibration file is .toml or .json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
-    return out
+    from .files import write_text_atomic
+
+    return write_text_atomic(out, text)
 
 
 def _toml_value(v) -> str:

@@ -6,13 +6,26 @@ Every error a user can cause ends in one readable line on stderr and a non-zero 
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+import threading
 from typing import Annotated
 
-import typer
 
-from . import __version__
-from .models import available_models, load_model
+def _interrupted_at_start_up(signum, frame) -> None:  # pragma: no cover - exercised by a subprocess test
+    """Ctrl-C while the console script loads its modules: one line and exit 130, not a traceback."""
+    os.write(2, b"interrupted\n")
+    os._exit(130)
+
+
+if os.path.basename(sys.argv[0]).removesuffix(".exe") == "bondshift":  # the console script only, not importers
+    signal.signal(signal.SIGINT, _interrupted_at_start_up)
+
+import typer  # noqa: E402  (after the start-up handler: importing the command line takes seconds)
+
+from . import __version__  # noqa: E402
+from .models import available_models, load_model  # noqa: E402
 
 app = typer.Typer(
     name="bondshift",
@@ -175,6 +188,10 @@ def compare(
     from .shift_command import run_shift_command
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated or not names:
+        _usage_error(f"--controllers {controllers!r}: " + (f"{', '.join(repeated)} is named twice; name each "
+                     "controller once" if repeated else "name at least one controller, e.g. ramp,pid"))
     _exit_if_failed(run_shift_command(ctx, names, controller_param="controllers", scenario_path=scenario, out=out,
                                       as_json=as_json))
 
@@ -247,6 +264,8 @@ def derive(
     Examples: ``bondshift derive seven-speed``, ``bondshift derive seven-speed --latex``,
     ``bondshift derive dc-motor-gear --json``
     """
+    if latex and as_json:
+        _usage_error("--latex and --json are two output formats: give one of them")
     from .models import custom_report
     from .report import model_report
 
@@ -267,6 +286,7 @@ def draw(
         list[str] | None, typer.Option("--mode", help="Switched element mode, ELEMENT=MODE (repeatable).")
     ] = None,
     plain: Annotated[bool, typer.Option("--no-causality", help="Draw without causal strokes.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Replace the output file if it exists.")] = False,
 ) -> None:
     """Draw a bond graph with its causal strokes (Graphviz).
 
@@ -275,14 +295,21 @@ def draw(
     Examples: ``bondshift draw seven-speed -o gearbox.svg``,
     ``bondshift draw seven-speed --mode Cl2=locked --mode Cl3=locked -o third.svg``
     """
+    from bondgraph.drawing import DrawingError
     from bondgraph.drawing import draw as draw_graph
 
+    from .files import atomic_output, refuse_overwrite
     from .models import parse_mode
 
+    refuse_overwrite(output, force, "-o")
     graph = load_model(model)
     subject = graph if plain else graph.causality(parse_mode(mode))
-    path = draw_graph(subject, output, title=graph.name)
-    typer.echo(f"wrote {path}")
+    with atomic_output(output) as tmp:  # a killed draw leaves no half-written file
+        try:
+            draw_graph(subject, tmp, title=graph.name)
+        except DrawingError as exc:  # name the user's file, not the temporary one
+            raise DrawingError(str(exc).replace(str(tmp), str(output))) from None
+    typer.echo(f"wrote {output}")
 
 
 def _mount_sweeps() -> None:
@@ -313,6 +340,13 @@ def list_models(
         typer.echo(f"{name:24s} {doc}")
 
 
+def _usage_error(message: str):
+    """Raise a usage error of the current command: one line, exit code 2, pointing to its --help."""
+    import click
+
+    raise click.UsageError(message, ctx=click.get_current_context(silent=True))
+
+
 def one_line(exc: BaseException) -> str:
     """``Type: message`` on one line (multi-problem errors joined with ';')."""
     message = exc.one_line() if hasattr(exc, "one_line") else " ".join(str(exc).split())
@@ -326,14 +360,39 @@ def _usage_line(exc: BaseException) -> str:
     return f"{message} (see '{ctx.command_path} --help')" if ctx is not None else message
 
 
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT), with the one line ``interrupted`` on stderr."""
+
+
+def report_interrupted(message: str = "interrupted") -> None:
+    """Print the one line of an interrupted command (``main`` then adds none of its own)."""
+    typer.echo(message, err=True)
+    _state["interrupt_reported"] = True
+
+
+def _interrupted() -> int:
+    if not _state.get("interrupt_reported"):
+        report_interrupted()
+    return EXIT_INTERRUPTED
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code.
+
+    0 done, 2 bad input (one line on stderr), 130 interrupted (Ctrl-C, one line), or the
+    code a command exits with (``typer.Exit``).
+    """
+    if threading.current_thread() is threading.main_thread():  # from now on Ctrl-C is a KeyboardInterrupt
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    _state["interrupt_reported"] = False
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
     except typer.Exit as exc:
-        return exc.exit_code
+        return _interrupted() if exc.exit_code == EXIT_INTERRUPTED else exc.exit_code
     except SystemExit as exc:  # click's own usage errors
         return int(exc.code or 0)
+    except KeyboardInterrupt:
+        return _interrupted()
     except Exception as exc:  # one readable line, never a traceback (unless --debug)
         if _state["debug"] or "--debug" in (argv if argv is not None else sys.argv):
             raise
@@ -343,11 +402,14 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):  # the CLI framework's usage errors
             typer.echo(f"error: {_usage_line(exc)}", err=True)
             return exc.exit_code
-        if type(exc).__name__ == "Abort":
-            return 130
+        if type(exc).__name__ == "Abort":  # click's Ctrl-C
+            return _interrupted()
         typer.echo(f"error: {one_line(exc)}", err=True)
         return 2
-    return 0
+    # without standalone mode click returns the code of a typer.Exit raised in a command, and typer
+    # turns a KeyboardInterrupt into Exit(130) without a word
+    code = code if type(code) is int else 0
+    return _interrupted() if code == EXIT_INTERRUPTED else code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -554,7 +554,9 @@ def _write(result: Comparison, out_dir: str | Path) -> list[Path]:
     files.append(write_metrics(out / "metrics.json", result.description(), {n: r.metrics for n, r in runs.items()}))
     csv_path = out / "metrics.csv"
     keys = sorted({k for r in runs.values() for k, v in r.metrics.items() if not isinstance(v, dict)})
-    with csv_path.open("w", newline="") as fh:
+    from .files import atomic_output  # every output is replaced atomically (issue 17: no 0-byte files)
+
+    with atomic_output(csv_path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["controller", *keys])
         for n, r in runs.items():

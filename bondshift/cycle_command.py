@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import io
 import json
 import math
 import os
@@ -52,6 +53,7 @@ __all__ = [
     "CycleSchemaError",
     "ResolvedProfile",
     "check_controller",
+    "check_cycle_length",
     "cycle_document",
     "cycle_figure",
     "cycle_status",
@@ -242,6 +244,22 @@ def resolve_profile(name: str | None, csv_file: str | None) -> ResolvedProfile:
     return ResolvedProfile(prof, "built-in", None, dict(PROFILES[spec][1]))
 
 
+def check_cycle_length(chosen: ResolvedProfile, settings: CycleSettings) -> None:
+    """Refuse a profile longer than :data:`bondshift.limits.MAX_CYCLE_DURATION_S` (or too many steps of ``dt``).
+
+    Raises
+    ------
+    bondshift.cycle.CycleError
+        Naming the CSV file (or the profile), its duration and the limit.
+    """
+    from .limits import MAX_CYCLE_DURATION_S, check_duration
+
+    what = (f"--csv {chosen.file}: the profile (its last time_s)" if chosen.file is not None
+            else f"profile {chosen.profile.name!r}")
+    check_duration(float(chosen.profile.duration), MAX_CYCLE_DURATION_S, what, dt=settings.dt, error=CycleError,
+                   hint="split it into several cycles")
+
+
 # ================================================================================ the document
 def _finite(x: Any) -> Any:
     if isinstance(x, bool) or x is None or isinstance(x, (str, int)):
@@ -396,15 +414,16 @@ def _csv_value(v: Any) -> Any:
 def write_cycle_files(result: CycleResult, document: Mapping[str, Any], out_dir: str | os.PathLike[str]) -> list[Path]:
     """Write the overview figure, ``cycle_shifts.csv`` and ``cycle.json``; return the paths.
 
-    ``cycle.json`` is validated first and replaced atomically (a temporary file, then
-    renamed); the CSV has a header of :data:`SHIFT_COLUMNS`, empty cells for missing metrics
-    and ``true``/``false`` for ``completed``.
+    ``cycle.json`` is validated first; every file is replaced atomically
+    (:func:`bondshift.files.atomic_output`: a temporary file, then renamed).  The CSV has a
+    header of :data:`SHIFT_COLUMNS`, empty cells for missing metrics and ``true``/``false`` for ``completed``.
 
     Raises
     ------
     CycleSchemaError
         If ``document`` does not match the schema (nothing is written).
     """
+    from .files import write_text_atomic
     from .plots import save_figure
 
     validate_cycle(document)
@@ -412,22 +431,14 @@ def write_cycle_files(result: CycleResult, document: Mapping[str, Any], out_dir:
     out.mkdir(parents=True, exist_ok=True)
     fig = cycle_figure(result)
     files = save_figure(fig, out / FIGURE_STEM)
-    csv_path = out / SHIFTS_CSV
-    with csv_path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(SHIFT_COLUMNS)
-        for s in document["shifts"]:
-            w.writerow([_csv_value(s[k]) for k in SHIFT_COLUMNS])
-    files.append(csv_path)
-    json_path = out / CYCLE_JSON
-    tmp = json_path.with_name(f".{json_path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(document, indent=2, allow_nan=False, ensure_ascii=False) + "\n", encoding="utf-8")
-        os.replace(tmp, json_path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    files.append(json_path)
+    table = io.StringIO()
+    w = csv.writer(table)
+    w.writerow(SHIFT_COLUMNS)
+    for s in document["shifts"]:
+        w.writerow([_csv_value(s[k]) for k in SHIFT_COLUMNS])
+    files.append(write_text_atomic(out / SHIFTS_CSV, table.getvalue(), newline=""))
+    text = json.dumps(document, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+    files.append(write_text_atomic(out / CYCLE_JSON, text))
     return files
 
 
@@ -538,6 +549,7 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
         start["start_engine_speed_rpm"] = float(start_speed)
     settings = CycleSettings(**start)
     prof = chosen.profile
+    check_cycle_length(chosen, settings)
     with cycle_status(f"simulating the {prof.name} cycle with the {controller}",
                       enabled=False if as_json else None, total=prof.duration) as status:
         t0 = time.perf_counter()

@@ -775,7 +775,8 @@ def save_figure(fig: Figure, stem_path: str | PathLike[str], *, dpi: int = DPI) 
     ``shift.png`` and ``shift.svg``); other dots are kept (``shift_3.4`` -> ``shift_3.4.png``).
     The directory is created if needed.  The PNG is ``figsize * dpi`` pixels (no tight
     cropping); the SVG keeps text as ``<text>`` elements and carries no date, so it is
-    reproducible and searchable.
+    reproducible and searchable.  Each file is written atomically
+    (:func:`bondshift.files.atomic_output`).
 
     Parameters
     ----------
@@ -795,9 +796,13 @@ def save_figure(fig: Figure, stem_path: str | PathLike[str], *, dpi: int = DPI) 
         stem = stem.with_suffix("")
     stem.parent.mkdir(parents=True, exist_ok=True)
     png, svg = Path(f"{stem}.png"), Path(f"{stem}.svg")
+    from .files import atomic_output  # a killed run leaves the old figure or the new one, never 0 bytes
+
     with _style():
-        fig.savefig(png, format="png", dpi=dpi)
-        fig.savefig(svg, format="svg", metadata={"Date": None})
+        with atomic_output(png) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi)
+        with atomic_output(svg) as tmp:
+            fig.savefig(tmp, format="svg", metadata={"Date": None})
     return [png, svg]
 
 

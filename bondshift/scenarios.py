@@ -160,6 +160,9 @@ class ShiftScenario:
                 raise ScenarioError(f"{name} must be a positive number (1 = nominal), found {v!r}")
         if not _finite(self.grade):
             raise ScenarioError(f"grade must be a finite number [rad], found {self.grade!r}")
+        from .limits import MAX_SHIFT_DURATION_S, check_duration  # issue 17: an unbounded duration hangs
+
+        check_duration(self.duration, MAX_SHIFT_DURATION_S, "duration", dt=self.dt, error=ScenarioError)
         object.__setattr__(self, "engine_torque", self._checked_torque())
 
     def _checked_torque(self) -> float:

@@ -43,7 +43,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -461,17 +460,10 @@ def write_metrics(
         If the document does not match the schema (nothing is written).
     """
     document = metrics_document(scenario, metrics_by_controller)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from .files import write_text_atomic
+
     text = json.dumps(document, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, text)
 
 
 def read_metrics(path: str | PathLike[str]) -> dict[str, Any]:

@@ -54,7 +54,10 @@ import hashlib
 import json
 import math
 import os
+import queue
+import re
 import socket
+import threading
 import time
 import tomllib
 import uuid
@@ -77,6 +80,7 @@ from .calibration import (
     save_calibration,
     setting_type,
 )
+from .limits import MAX_SHIFT_DURATION_S, MAX_SWEEP_RUNS, check_duration
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -94,6 +98,7 @@ __all__ = [
     "SweepSummary",
     "best_settings",
     "build_controller",
+    "design_size",
     "load_calibration",
     "load_results",
     "load_spec",
@@ -103,6 +108,7 @@ __all__ = [
     "run_one",
     "run_sweep",
     "spec_fingerprint",
+    "stored_spec",
     "warm_up",
     "write_calibration",
 ]
@@ -250,6 +256,11 @@ class SweepSpec:
         axes = _axes(data.get("parameters", {}), design, f"{where}: parameters")
         if design == "lhs" and not any(a.is_range for a in axes):
             raise SweepError(f"{where}: design 'lhs' needs at least one range {{low, high}} in parameters")
+        size = design_size(axes, design, samples)
+        if size > MAX_SWEEP_RUNS:
+            raise SweepError(f"{where}: the design has {size:,} runs, more than the {MAX_SWEEP_RUNS:,} a sweep may "
+                             "have (bondshift.limits.MAX_SWEEP_RUNS); use fewer points (n, samples, lists) or split "
+                             "it into several specs")
         return cls(name=name, design=design, axes=tuple(axes), metrics=metrics, objectives=objectives,
                    weights={k: float(v) for k, v in weights.items()}, samples=samples, seed=seed, batch_size=batch)
 
@@ -294,6 +305,29 @@ class SweepSpec:
         if self.samples is not None:
             d["samples"] = self.samples
         return d
+
+
+def design_size(axes: Sequence[Axis], design: str, samples: int | None) -> int:
+    """How many runs :meth:`SweepSpec.runs` would build, counted without building them.
+
+    Per controller of the design: the product of the sizes of the axes that apply to it (the
+    scenario's and its own settings', distinct values of lists, ``n`` of grid ranges), times
+    ``samples`` when a sampled (``lhs``) range applies to it.  Exact unless two points of
+    different axes give the same inputs; an upper bound in any case.
+    """
+    controllers = next((a.values for a in axes if a.name == "controller"), ("ramp",))
+    total = 0
+    for c in dict.fromkeys(controllers):
+        mine = [a for a in axes if a.name != "controller" and ("." not in a.name or a.name.split(".")[0] == c)]
+        n = 1
+        for a in mine:
+            if a.is_range and design == "lhs":
+                continue
+            n *= a.n if a.is_range else len(set(a.values))
+        if design == "lhs" and any(a.is_range for a in mine):
+            n *= samples or 1
+        total += n
+    return total
 
 
 def _is_int(v) -> bool:
@@ -355,6 +389,10 @@ def _check_value(name: str, v, where: str):
     if kind is float:
         if not _is_number(v):
             raise SweepError(f"{where}: expected a number, found {v!r}")
+        if name == "duration":
+            if v <= 0:
+                raise SweepError(f"{where}: expected a positive simulated time [s], found {v!r}")
+            check_duration(float(v), MAX_SHIFT_DURATION_S, where, error=SweepError)
         return float(v)
     if kind is int:
         if not _is_int(v):
@@ -566,8 +604,17 @@ def _warm_set(runs: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
 
 # ----------------------------------------------------------------------------- the store
 PART_GLOB = "part-*.parquet"
-SPEC_FILE = "sweep.json"
-FINGERPRINT_FILE = "fingerprint.json"
+PART_NAME = re.compile(r"^part-\d{20}-[0-9a-f]{8}\.parquet$")
+"""Names of the parts a sweep writes (``part-<time ns>-<random>.parquet``)."""
+SPEC_FILE = "_sweep.json"
+FINGERPRINT_FILE = "_fingerprint.json"
+MANIFEST_FILE = "_manifest.txt"
+"""Metadata beside the parts.  Their names start with ``_``, which Parquet dataset readers
+(pyarrow, so ``pandas.read_parquet(folder)``) skip, so the folder reads as one dataset."""
+LEGACY_FILES = ("sweep.json", "fingerprint.json")
+"""The metadata names of folders written before issue #17 (resumed and migrated, or replaced)."""
+TEXT_COLUMNS = ("run_id", "status", "error", "worker", "controller", "from_gear", "to_gear", "friction", "jerk_filter")
+"""Columns that are strings in every part (even where every value of a part is missing)."""
 
 
 def spec_fingerprint(spec: SweepSpec, runs: Sequence[Mapping[str, Any]] | None = None) -> str:
@@ -601,18 +648,71 @@ def _spec_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     return changes
 
 
-class ResultStore:
-    """A Parquet dataset folder: one file per flush of finished runs, written atomically.
+def _column(name: str, values: list):
+    import pyarrow as pa
 
-    Beside the parts: ``sweep.json`` (the spec, loadable by :func:`load_spec`) and
-    ``fingerprint.json`` (:func:`spec_fingerprint` of it), which a resumed sweep must match.
+    if name in TEXT_COLUMNS:
+        return pa.array([None if v is None else str(v) for v in values], pa.string())
+    return pa.array(values)
+
+
+def _conform(table, schema):
+    """``table`` with exactly the columns and types of ``schema`` (missing columns null)."""
+    import pyarrow as pa
+
+    cols = [table.column(f.name).cast(f.type) if f.name in table.column_names else pa.nulls(len(table), f.type)
+            for f in schema]
+    return pa.Table.from_arrays(cols, schema=schema)
+
+
+class ResultStore:
+    """A sweep's results folder: a Parquet dataset of parts written atomically, and its metadata.
+
+    Layout (``docs/sweeps.md``): ``part-<time>-<random>.parquet`` files, all with one schema
+    (a part that brings a new column, e.g. the energy of a clutch no earlier run used,
+    rewrites the earlier parts with it, null-filled), and beside them ``_sweep.json`` (the
+    spec, loadable by :func:`load_spec`), ``_fingerprint.json`` (:func:`spec_fingerprint`, which
+    a resumed sweep must match) and ``_manifest.txt`` (the name of every part the sweep wrote,
+    appended before the part appears).  ``pandas.read_parquet(folder)`` and
+    ``pyarrow.dataset.dataset(folder)`` read it as it is.  Only what the manifest names (and the
+    metadata) is ever deleted; a folder that holds anything else is refused.
     """
 
     def __init__(self, directory: str | os.PathLike):
         self.dir = Path(directory)
+        self._schema = None  # of every part, once known (pyarrow.Schema)
+
+    # -------------------------------------------------------------- what the folder holds
+    def _manifest(self) -> list[str] | None:
+        path = self.dir / MANIFEST_FILE
+        if not path.is_file():
+            return None
+        return [n for n in path.read_text().splitlines() if PART_NAME.match(n)]  # a torn last line is skipped
+
+    def legacy(self) -> bool:
+        """A folder written before the manifest (``sweep.json``/``fingerprint.json`` beside the parts)."""
+        return self._manifest() is None and any((self.dir / f).is_file() for f in LEGACY_FILES)
+
+    def _own_names(self) -> set[str]:
+        names = self._manifest()
+        if names is None:
+            if not self.legacy():
+                return set()
+            return {p.name for p in self.dir.glob(PART_GLOB) if PART_NAME.match(p.name)} | set(LEGACY_FILES)
+        return set(names)
 
     def parts(self) -> list[Path]:
-        return sorted(self.dir.glob(PART_GLOB)) if self.dir.is_dir() else []
+        """The parts this sweep wrote and that exist, in the order written."""
+        if not self.dir.is_dir():
+            return []
+        return sorted(self.dir / n for n in self._own_names() if PART_NAME.match(n) and (self.dir / n).is_file())
+
+    def foreign(self) -> list[str]:
+        """Entries of the folder that no sweep wrote (hidden and ``_`` files aside: dataset readers skip them)."""
+        if not self.dir.is_dir():
+            return []
+        own = self._own_names()
+        return sorted(p.name for p in self.dir.iterdir() if p.name[0] not in "._" and p.name not in own)
 
     def done(self, include_errors: bool = True) -> set[str]:
         """Ids already recorded (with ``include_errors=False``: only the successful ones)."""
@@ -624,32 +724,83 @@ class ResultStore:
             ids.update(i for i, s in zip(t["run_id"], t["status"], strict=True) if include_errors or s == "ok")
         return ids
 
+    # -------------------------------------------------------------- writing
     def write(self, rows: Sequence[Mapping[str, Any]]) -> Path:
-        """Append ``rows`` as a new part (temporary file, then an atomic rename).
+        """Append ``rows`` as a new part: its name to the manifest, then the file (temporary, then renamed).
 
-        Columns are the union of the rows' keys in the order first seen (a failed run has no
-        per-element columns); a value a row lacks is null.
+        Columns are the union of the rows' keys; a value a row lacks is null.  Every part has
+        the dataset's schema (:meth:`_unify`).
         """
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        from .files import atomic_output
+
         self.dir.mkdir(parents=True, exist_ok=True)
         keys = list(dict.fromkeys(k for r in rows for k in r))
-        table = pa.table({k: [r.get(k) for r in rows] for k in keys})
+        table = self._unify(pa.table({k: _column(k, [r.get(k) for r in rows]) for k in keys}))
         name = f"part-{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
-        tmp = self.dir / f".{name}.tmp"
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.dir / name)
+        with (self.dir / MANIFEST_FILE).open("a") as fh:  # the manifest names a part before it exists
+            fh.write(name + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        with atomic_output(self.dir / name) as tmp:
+            pq.write_table(table, tmp)
         return self.dir / name
 
+    def _unify(self, table):
+        """``table`` in the dataset's schema, widening the schema (and rewriting the parts) when it brings more."""
+        import pyarrow as pa
+
+        if self._schema is None:
+            self._schema = self._parts_schema()
+        schema = table.schema if self._schema is None else pa.unify_schemas(
+            [self._schema, table.schema], promote_options="permissive")
+        if self._schema is not None and not schema.equals(self._schema):
+            self._rewrite_parts(schema)
+        self._schema = schema
+        return _conform(table, schema)
+
+    def _parts_schema(self):
+        """The unified schema of the parts on disk (rewriting any that differ from it), or None."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        schemas = [pq.read_schema(p) for p in self.parts()]
+        if not schemas:
+            return None
+        schema = pa.unify_schemas(schemas, promote_options="permissive")
+        if any(not s.equals(schema) for s in schemas):
+            self._rewrite_parts(schema)
+        return schema
+
+    def _rewrite_parts(self, schema) -> None:
+        import pyarrow.parquet as pq
+
+        from .files import atomic_output
+
+        for part in self.parts():
+            if pq.read_schema(part).equals(schema):
+                continue
+            table = _conform(pq.read_table(part), schema)
+            with atomic_output(part) as tmp:
+                pq.write_table(table, tmp)
+
     def _write_json(self, name: str, data: Mapping[str, Any]) -> None:
-        tmp = self.dir / f".{name}.tmp"
-        tmp.write_text(json.dumps(data, indent=2))
-        os.replace(tmp, self.dir / name)
+        from .files import write_text_atomic
+
+        write_text_atomic(self.dir / name, json.dumps(data, indent=2))
 
     def clear(self) -> int:
-        """Delete the results of a previous sweep (parts, half-written parts, spec, fingerprint); how many files."""
-        files = [*self.parts(), *self.dir.glob(".part-*.tmp"), self.dir / SPEC_FILE, self.dir / FINGERPRINT_FILE]
+        """Delete what a previous sweep wrote here (its parts, their temporary files, the metadata); how many files.
+
+        Only the parts its manifest names are deleted (in a folder from before the manifest,
+        the files named like a sweep's parts), never another file.
+        """
+        own = self._own_names()
+        files = [self.dir / n for n in own]
+        files += [*self.dir.glob(".part-*.tmp*"), *self.dir.glob("._*.tmp*")]
+        files += [self.dir / n for n in (SPEC_FILE, FINGERPRINT_FILE, MANIFEST_FILE)]
         n = 0
         for f in files:
             if f.is_file():
@@ -657,19 +808,47 @@ class ResultStore:
                 n += 1
         return n
 
+    # -------------------------------------------------------------- the spec it holds
+    def _read_json(self, *names: str) -> dict[str, Any] | None:
+        for name in names:
+            path = self.dir / name
+            if path.is_file():
+                try:
+                    return json.loads(path.read_text())
+                except json.JSONDecodeError:
+                    return None
+        return None
+
+    def stored_spec(self) -> dict[str, Any] | None:
+        """The spec (:meth:`SweepSpec.as_dict`) of the sweep that wrote this folder, or None."""
+        return self._read_json(SPEC_FILE, *(("sweep.json",) if self.legacy() else ()))
+
     def stored_fingerprint(self) -> tuple[str | None, dict[str, Any] | None]:
         """The fingerprint and the spec of the sweep that wrote this folder (None where unknown)."""
-        meta = self.dir / SPEC_FILE
-        old = json.loads(meta.read_text()) if meta.is_file() else None
-        fp_file = self.dir / FINGERPRINT_FILE
-        if fp_file.is_file():
-            return json.loads(fp_file.read_text()).get("fingerprint"), old
+        old = self.stored_spec()
+        fp = self._read_json(FINGERPRINT_FILE, *(("fingerprint.json",) if self.legacy() else ()))
+        if fp is not None and fp.get("fingerprint"):
+            return fp.get("fingerprint"), old
         if old is None:
             return None, None
-        try:  # a folder written before fingerprints: the fingerprint of its sweep.json
+        try:  # a folder written before fingerprints: the fingerprint of its spec
             return spec_fingerprint(SweepSpec.from_dict(old, where=SPEC_FILE)), old
         except SweepError:
             return None, old
+
+    def _migrate(self) -> None:
+        """A folder from before the manifest, resumed: its parts into a manifest, its metadata renamed."""
+        names = sorted(p.name for p in self.dir.glob(PART_GLOB) if PART_NAME.match(p.name))
+        from .files import write_text_atomic
+
+        spec, fp = self._read_json("sweep.json"), self._read_json("fingerprint.json")
+        write_text_atomic(self.dir / MANIFEST_FILE, "".join(n + "\n" for n in names))
+        if spec is not None:
+            self._write_json(SPEC_FILE, spec)
+        if fp is not None:
+            self._write_json(FINGERPRINT_FILE, fp)
+        for f in LEGACY_FILES:
+            (self.dir / f).unlink(missing_ok=True)
 
     def prepare(self, spec: SweepSpec, runs: Sequence[Mapping[str, Any]], resume: bool, overwrite: bool) -> None:
         """Check that the folder may take ``spec``'s results, then write its spec and fingerprint.
@@ -677,18 +856,25 @@ class ResultStore:
         Raises
         ------
         SweepError
-            When the folder holds results and neither ``resume`` nor ``overwrite`` is given,
-            or ``resume`` is given and they were written by a different spec (the change is
-            named).
+            When the folder holds files no sweep wrote (nothing is deleted), when it holds
+            results and neither ``resume`` nor ``overwrite`` is given, or when ``resume`` is
+            given and they were written by a different spec (the change is named).
         """
         import pyarrow.parquet  # noqa: F401  (imported here, not in the first timed write)
 
-        fingerprint = spec_fingerprint(spec, runs)
-        parts = self.parts()
-        if parts and overwrite:
-            self.clear()
-            parts = []
         where = repr(str(self.dir))
+        if self.dir.exists() and not self.dir.is_dir():
+            raise SweepError(f"{where} is a file; the results of a sweep go to a folder (-o)")
+        foreign = self.foreign()
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise SweepError(f"{where} holds files no sweep wrote ({shown}); a results folder holds only its "
+                             "sweep's files, so that it reads as one Parquet dataset: move them, or choose another "
+                             "folder (-o)")
+        fingerprint = spec_fingerprint(spec, runs)
+        if overwrite:
+            self.clear()
+        parts = self.parts()
         if parts and not resume:
             raise SweepError(f"{where} already holds sweep results ({len(parts)} files); pass --resume to continue "
                              "it, --overwrite to replace them, or choose another folder")
@@ -702,10 +888,18 @@ class ResultStore:
                 raise SweepError(f"{where} holds results of a different spec (changed: {'; '.join(changes)}); "
                                  "--resume needs the spec the sweep started with: choose another folder (-o), "
                                  "or pass --overwrite (without --resume) to replace them")
+            if self.legacy():
+                self._migrate()
             return
+        self.clear()  # metadata without parts (a sweep stopped before its first part): nothing to keep
         self.dir.mkdir(parents=True, exist_ok=True)
         self._write_json(SPEC_FILE, spec.as_dict())
         self._write_json(FINGERPRINT_FILE, {"fingerprint": fingerprint, "runs": len(runs)})
+
+
+def stored_spec(directory: str | os.PathLike) -> dict[str, Any] | None:
+    """The spec stored in a sweep's results folder (:meth:`SweepSpec.as_dict`), or None without one."""
+    return ResultStore(directory).stored_spec()
 
 
 def load_results(directory: str | os.PathLike) -> pd.DataFrame:
@@ -844,8 +1038,10 @@ class _Progress:
 class _Sink:
     """Finished rows on their way to disk: counted on the progress bar at once, written at most every ``interval`` s.
 
-    ``flush(force=True)`` (the end of a sweep, Ctrl-C) writes whatever is pending; the rows
-    leave the buffer before the write, so a write is never repeated.
+    The sweep's loop waits for results at most :meth:`wait_time` and then calls
+    :meth:`flush`, so a finished row is on disk within ``interval`` seconds however long the
+    other runs take.  ``flush(force=True)`` (the end of a sweep, Ctrl-C) writes whatever is
+    pending; the rows leave the buffer before the write, so a write is never repeated.
     """
 
     def __init__(self, store: ResultStore, interval: float, bar: _Progress, on_batch):
@@ -865,6 +1061,12 @@ class _Sink:
                 self.run_time[0] += w
                 self.run_time[1] += 1
 
+    def wait_time(self) -> float:
+        """Seconds until the pending rows are due on disk (1 s when none are pending: a re-check)."""
+        if not self.rows:
+            return 1.0
+        return max(0.0, self.interval - (time.perf_counter() - self.last))
+
     @property
     def mean_run_time(self) -> float | None:
         return self.run_time[0] / self.run_time[1] if self.run_time[1] else None
@@ -879,6 +1081,57 @@ class _Sink:
         self.failed += sum(r["status"] != "ok" for r in rows)
         if self.on_batch is not None:
             self.on_batch(rows)
+
+
+def _serial_loop(batches: list[list[dict]], metrics: Sequence[str], sink: _Sink, stop: threading.Event) -> None:
+    """Run ``batches`` in a helper thread; this thread collects their rows and flushes them on time.
+
+    The runs go on in a daemon thread so that a long run does not hold finished rows back
+    (they are flushed after :meth:`_Sink.wait_time`) and Ctrl-C reaches this thread at once;
+    ``stop`` ends the helper after its current run.
+    """
+    results: queue.Queue = queue.Queue()
+
+    def work() -> None:
+        try:
+            for batch in batches:
+                if stop.is_set():
+                    return
+                results.put(("rows", run_batch(batch, metrics)))
+        except BaseException as exc:  # handed to the caller's thread
+            results.put(("error", exc))
+        finally:
+            results.put(("end", None))
+
+    threading.Thread(target=work, name="bondshift-sweep-serial", daemon=True).start()
+    while True:
+        try:
+            kind, value = results.get(timeout=sink.wait_time())
+        except queue.Empty:
+            sink.flush()
+            continue
+        if kind == "end":
+            return
+        if kind == "error":
+            raise value
+        sink.add(value)
+        sink.flush()
+
+
+def _next_finished(ac, timeout: float) -> list:
+    """The tasks of ``ac`` (a ``distributed.as_completed``) that finished, waiting at most ``timeout`` s for one."""
+    deadline = time.perf_counter() + timeout
+    condition = getattr(ac, "thread_condition", None)  # as_completed notifies it on every finished task
+    while not ac.has_ready():
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return []
+        if condition is not None:
+            with condition:
+                condition.wait(timeout=min(left, 0.1))
+        else:
+            time.sleep(min(left, 0.01))
+    return ac.next_batch(block=False)
 
 
 def _slots(client) -> int:
@@ -965,14 +1218,14 @@ def run_sweep(
             warm_up(_warm_set(todo))
         sink.bar = bar = _Progress(len(todo), progress, spec.name)
         t0 = time.perf_counter()
+        stop = threading.Event()
         try:
-            for batch in _batches(todo, fixed or 1):
-                sink.add(run_batch(batch, metrics))
-                sink.flush()
+            _serial_loop(_batches(todo, fixed or 1), metrics, sink, stop)
         except KeyboardInterrupt:
             interrupted = True
             raise
         finally:
+            stop.set()
             try:
                 sink.flush(force=True)
             finally:
@@ -994,7 +1247,7 @@ def run_sweep(
                                        processes=True, dashboard_address=None)
                 client = Client(cluster)
     inflight: dict[str, tuple[Any, list[dict]]] = {}
-    queue = list(reversed(todo))  # popped from the end: the design's order
+    waiting = list(reversed(todo))  # popped from the end: the design's order
     try:
         if warm:
             client.run(warm_up, _warm_set(todo))
@@ -1003,16 +1256,17 @@ def run_sweep(
         ac = as_completed(with_results=True, raise_errors=False)
 
         def submit() -> None:
-            while queue and len(inflight) < 2 * slots:
-                size = fixed or _chunk_size(len(queue), slots, sink.mean_run_time)
-                chunk = [queue.pop() for _ in range(min(size, len(queue)))]
+            while waiting and len(inflight) < 2 * slots:
+                size = fixed or _chunk_size(len(waiting), slots, sink.mean_run_time)
+                chunk = [waiting.pop() for _ in range(min(size, len(waiting)))]
                 fut = client.submit(run_batch, chunk, metrics, pure=False)
                 inflight[fut.key] = (fut, chunk)
                 ac.add(fut)
 
         t0 = sink.last = time.perf_counter()
         submit()
-        for finished in ac.batches():
+        while inflight:
+            finished = _next_finished(ac, sink.wait_time())  # a timed wait: pending rows are flushed on time
             for fut, result in finished:
                 _, chunk = inflight.pop(fut.key)
                 if fut.status == "finished":
@@ -1021,9 +1275,10 @@ def run_sweep(
                     exc = result[1] if isinstance(result, tuple) else result
                     rows = _error_rows(chunk, metrics, exc if isinstance(exc, BaseException) else RuntimeError(exc))
                 sink.add(rows)
-            if time.perf_counter() - checked > 1.0:  # workers may join or leave an external cluster
+            if finished and time.perf_counter() - checked > 1.0:  # workers may join or leave an external cluster
                 slots, checked = _slots(client), time.perf_counter()
-            submit()
+            if finished:
+                submit()
             sink.flush(force=not inflight)
         wall = time.perf_counter() - t0
     except KeyboardInterrupt:
@@ -1094,9 +1349,11 @@ def plot_pareto(df, path: str | os.PathLike, objectives: Sequence[str] = DEFAULT
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     ax.set_title("sweep: " + " vs ".join(objectives))
+    from .files import atomic_output
+
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+    with atomic_output(out) as tmp:
+        fig.savefig(tmp, format=out.suffix[1:].lower() or "png")
     return out
 
 

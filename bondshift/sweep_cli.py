@@ -23,6 +23,36 @@ sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Paret
 
 _OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, written as runs finish).")
 _OBJ = typer.Option("--objectives", help="Comma-separated objectives (default: those of the sweep's spec).")
+_FORCE = typer.Option("--force", help="Replace an output file (figure, calibration) that exists.")
+
+
+def _usage_error(message: str):
+    """A usage error of the current command: one line, exit code 2 (through bondshift.cli.main)."""
+    import click
+
+    raise click.UsageError(message, ctx=click.get_current_context(silent=True))
+
+
+def check_sweep_options(*, scheduler: str | None, workers: int | None, serial: bool, resume: bool,
+                        overwrite: bool, retry_failed: bool) -> None:
+    """Refuse option combinations of ``bondshift sweep`` that would be ignored or contradict each other.
+
+    (The ranges, ``--workers``/``--batch-size``/``--max-runs`` >= 1, are checked by the options.)
+
+    Raises
+    ------
+    click.UsageError
+        One line naming the options and the fix.
+    """
+    if retry_failed and not resume:
+        _usage_error("--retry-failed runs the failed runs of a sweep again: it needs --resume")
+    if resume and overwrite:
+        _usage_error("--overwrite replaces the results that --resume would continue: give one of them")
+    if serial and scheduler:
+        _usage_error("--serial runs in this process, --scheduler on a cluster: give one of them")
+    if workers is not None and (serial or scheduler):
+        _usage_error(f"--workers sizes the LocalCluster, which {'--serial' if serial else '--scheduler'} does not "
+                     "start: drop --workers")
 
 
 def sweep_command(
@@ -32,7 +62,8 @@ def sweep_command(
         str | None, typer.Option("--scheduler", help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster).")
     ] = None,
     workers: Annotated[
-        int | None, typer.Option("--workers", help="Worker processes of the LocalCluster (default: one per core).")
+        int | None,
+        typer.Option("--workers", min=1, help="Worker processes of the LocalCluster (default: one per core)."),
     ] = None,
     serial: Annotated[bool, typer.Option("--serial", help="Run in this process, without Dask.")] = False,
     resume: Annotated[
@@ -43,14 +74,16 @@ def sweep_command(
     ] = False,
     retry_failed: Annotated[bool, typer.Option("--retry-failed", help="With --resume: run failed runs again.")] = False,
     batch_size: Annotated[
-        int | None, typer.Option("--batch-size", help="Runs per Dask task (default: sized as the sweep goes).")
+        int | None,
+        typer.Option("--batch-size", min=1, help="Runs per Dask task (default: sized as the sweep goes)."),
     ] = None,
-    max_runs: Annotated[int | None, typer.Option("--max-runs", help="Stop after this many new runs.")] = None,
+    max_runs: Annotated[int | None, typer.Option("--max-runs", min=1, help="Stop after this many new runs.")] = None,
     pareto: Annotated[str | None, typer.Option("--pareto", help="Also plot the Pareto front to this PNG.")] = None,
     calibration: Annotated[
         str | None, typer.Option("--calibration", help="Also write the best settings per shift (.toml or .json).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Run the scenario sweep SPEC; results stream to a Parquet dataset in --out.
 
@@ -60,16 +93,28 @@ def sweep_command(
     Examples: ``bondshift sweep upshifts.toml -o runs/``, ``bondshift sweep upshifts.toml -o runs/ --resume``,
     ``bondshift sweep upshifts.toml --scheduler tcp://10.0.0.5:8786 --calibration calibration.toml``
     """
+    from .files import refuse_overwrite
     from .sweep import load_results, load_spec, plot_pareto, run_sweep, write_calibration
 
+    check_sweep_options(scheduler=scheduler, workers=workers, serial=serial, resume=resume, overwrite=overwrite,
+                        retry_failed=retry_failed)
+    if pareto:
+        refuse_overwrite(pareto, force, "--pareto")
+    if calibration:
+        refuse_overwrite(calibration, force, "--calibration")
     the_spec = load_spec(spec)
     try:
         summary = run_sweep(the_spec, out, executor="serial" if serial else "dask", scheduler=scheduler,
                             n_workers=workers, resume=resume, retry_failed=retry_failed, overwrite=overwrite,
                             batch_size=batch_size, max_runs=max_runs, progress=not quiet)
     except KeyboardInterrupt:
-        done = len(load_results(out))
-        typer.echo(f"interrupted: {done} runs are saved in {out}/; continue with --resume", err=True)
+        try:
+            saved = f"{len(load_results(out))} runs are saved in {out}/; continue with --resume"
+        except Exception:  # interrupted before the folder was prepared
+            saved = "no runs were saved"
+        from .cli import report_interrupted
+
+        report_interrupted(f"interrupted: {saved}")
         raise typer.Exit(130) from None
     typer.echo(summary.line())
     if pareto or calibration:
@@ -82,27 +127,24 @@ def sweep_command(
 
 
 def _objectives(results: str, objectives: str | None) -> tuple[str, ...]:
-    import json
-    from pathlib import Path
-
-    from .sweep import DEFAULT_OBJECTIVES
+    from .sweep import DEFAULT_OBJECTIVES, stored_spec
 
     if objectives:
         return tuple(o.strip() for o in objectives.split(",") if o.strip())
-    meta = Path(results) / "sweep.json"
-    if meta.is_file():
-        return tuple(json.loads(meta.read_text()).get("objectives", DEFAULT_OBJECTIVES))
-    return DEFAULT_OBJECTIVES
+    return tuple((stored_spec(results) or {}).get("objectives", DEFAULT_OBJECTIVES))
 
 
 def pareto_command(
     results: Annotated[str, typer.Argument(help="Results folder of a sweep.")],
     output: Annotated[str, typer.Option("-o", "--output", help="PNG file.")] = "pareto.png",
     objectives: Annotated[str | None, _OBJ] = None,
+    force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Plot the Pareto front of a sweep (default: jerk vs clutch energy vs shift time) and list its runs."""
+    from .files import refuse_overwrite
     from .sweep import load_results, pareto_front, plot_pareto
 
+    refuse_overwrite(output, force, "-o")
     objs = _objectives(results, objectives)
     df = load_results(results)
     front = pareto_front(df, objs)
@@ -116,16 +158,15 @@ def calibrate_command(
     results: Annotated[str, typer.Argument(help="Results folder of a sweep.")],
     output: Annotated[str, typer.Option("-o", "--output", help="Calibration file.")] = "calibration.toml",
     objectives: Annotated[str | None, _OBJ] = None,
+    force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Write the best controller settings per shift type of a sweep as a calibration file."""
-    import json
-    from pathlib import Path
+    from .files import refuse_overwrite
+    from .sweep import load_results, stored_spec, write_calibration
 
-    from .sweep import load_results, write_calibration
-
+    refuse_overwrite(output, force, "-o")
     objs = _objectives(results, objectives)
-    meta = Path(results) / "sweep.json"
-    info = json.loads(meta.read_text()) if meta.is_file() else {}
+    info = stored_spec(results) or {}
     path = write_calibration(load_results(results), output, objs, info.get("weights"), source=info.get("name", ""))
     typer.echo(f"wrote {path}")
 

@@ -160,9 +160,9 @@ def test_local_cluster_gives_the_serial_results(small, serial_results, client, t
     pd.testing.assert_frame_equal(_metrics(df), _metrics(serial_results))
     assert df["worker"].nunique() == 2  # both workers simulated
     assert sum(len(p) for p in parts) == 6 and len(list(tmp_path.glob("part-*.parquet"))) == len(parts)
-    assert json.loads((tmp_path / "sweep.json").read_text())["name"] == "small"
-    assert load_spec(tmp_path / "sweep.json").runs() == small.runs()  # the stored spec is a spec
-    assert json.loads((tmp_path / "fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(small)
+    assert json.loads((tmp_path / "_sweep.json").read_text())["name"] == "small"
+    assert load_spec(tmp_path / "_sweep.json").runs() == small.runs()  # the stored spec is a spec
+    assert json.loads((tmp_path / "_fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(small)
 
 
 def test_chunks_shrink_to_single_runs_and_cover_the_design():
@@ -301,7 +301,7 @@ def test_resume_rule_ignores_the_name_and_key_order_and_overwrite_starts_afresh(
     fresh = run_sweep(other, tmp_path, executor="serial", overwrite=True)
     assert (fresh.ran, fresh.skipped) == (1, 0)
     assert list(load_results(tmp_path)["engine_torque"]) == [975.0]
-    assert json.loads((tmp_path / "fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(other)
+    assert json.loads((tmp_path / "_fingerprint.json").read_text())["fingerprint"] == spec_fingerprint(other)
 
 
 def test_cli_sweep_serial_with_pareto_and_calibration(tmp_path):
