@@ -88,6 +88,17 @@ def _full_load(engine_speed_rpm: float, params: PowertrainParameters) -> float:
     return float(full_load_torque(sp.Float(rpm(engine_speed_rpm)), params))
 
 
+def _timing_problem(duration: float, dt: float) -> str | None:
+    """Why ``duration`` [s] at sample time ``dt`` [s] cannot be simulated and scored, or None."""
+    from simulator.hybrid import timing_error
+    from simulator.metrics import jerk_sampling_error
+
+    problem = timing_error(duration, dt)
+    if problem is None and jerk_sampling_error(dt):
+        problem = f"dt {dt:g} s is too long for the jerk metric: {jerk_sampling_error(dt)}"
+    return problem
+
+
 @dataclass(frozen=True)
 class ShiftScenario:
     """One shift at one operating point.
@@ -160,9 +171,9 @@ class ShiftScenario:
                 raise ScenarioError(f"{name} must be a positive number (1 = nominal), found {v!r}")
         if not _finite(self.grade):
             raise ScenarioError(f"grade must be a finite number [rad], found {self.grade!r}")
-        from .limits import MAX_SHIFT_DURATION_S, check_duration  # issue 17: an unbounded duration hangs
-
-        check_duration(self.duration, MAX_SHIFT_DURATION_S, "duration", dt=self.dt, error=ScenarioError)
+        problem = _timing_problem(self.duration, self.dt)  # issue 17: refused before anything runs
+        if problem:
+            raise ScenarioError(problem)
         object.__setattr__(self, "engine_torque", self._checked_torque())
 
     def _checked_torque(self) -> float:

@@ -20,6 +20,7 @@ held over a sample; actuator capacities are interpolated linearly between sample
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -27,11 +28,63 @@ import numpy as np
 
 from .plant import HybridPlant, ModePlant
 
-__all__ = ["Command", "HybridSimulator", "Measurement", "ModeSwitch", "SimulationError", "SimulationOutput"]
+__all__ = [
+    "MIN_DT",
+    "Command",
+    "HybridSimulator",
+    "Measurement",
+    "ModeSwitch",
+    "SimulationError",
+    "SimulationOutput",
+    "timing_error",
+]
+
+MIN_DT = 1e-4
+"""Shortest controller sample time [s] the simulator takes."""
 
 
 class SimulationError(ValueError):
     """A simulation that cannot be set up or run (bad sample time, unknown element, ...)."""
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
+
+
+def timing_error(duration: float | None, dt: float) -> str | None:
+    """Why a run of ``duration`` seconds at a sample time of ``dt`` seconds cannot be simulated, or None.
+
+    The sample time must be a finite number of at least :data:`MIN_DT`; the duration (None:
+    not checked) a finite number of at least one sample and a whole number of samples.
+    Call it before anything runs (the scenario set-up does; :class:`HybridSimulator` too).
+
+    Parameters
+    ----------
+    duration : float or None
+        Simulated time [s].
+    dt : float
+        Controller sample time [s].
+
+    Returns
+    -------
+    str or None
+        The message, naming the value found and what is allowed.
+    """
+    if not (_is_number(dt) and math.isfinite(dt)):
+        return f"the sample time dt must be a finite number of at least {MIN_DT:g} s, found {dt!r}"
+    if dt < MIN_DT:
+        return f"sample time {dt:g} s is below the integrator's minimum {MIN_DT:g} s; use dt >= {MIN_DT:g}"
+    if duration is None:
+        return None
+    if not (_is_number(duration) and math.isfinite(duration) and duration > 0):
+        return f"the duration must be a positive finite number of seconds, found {duration!r}"
+    n_steps = duration / dt
+    if n_steps < 1 - 1e-9:
+        return f"the duration {duration:g} s is shorter than one sample of {dt:g} s; use at least {dt:g} s"
+    if abs(n_steps - round(n_steps)) > 1e-9 * max(1.0, n_steps):
+        return (f"the sample time {dt:g} s does not divide the duration {duration:g} s; choose a duration that is a "
+                f"whole number of samples (e.g. {round(n_steps) * dt:g} s)")
+    return None
 
 
 @dataclass(frozen=True)
@@ -133,7 +186,7 @@ class HybridSimulator:
         Accuracy of located switching instants [s].
     """
 
-    MIN_DT = 1e-4
+    MIN_DT = MIN_DT
 
     def __init__(
         self,
@@ -142,10 +195,9 @@ class HybridSimulator:
         actuators: Mapping[str, object] | None = None,
         event_tolerance: float = 1e-7,
     ):
-        if not (dt >= self.MIN_DT):
-            raise SimulationError(
-                f"sample time {dt} s is below the integrator's minimum {self.MIN_DT} s; use dt >= {self.MIN_DT}"
-            )
+        problem = timing_error(None, dt)
+        if problem:
+            raise SimulationError(problem)
         self.plant = plant
         self.dt = float(dt)
         self.actuators = dict(actuators or {})
@@ -206,13 +258,10 @@ class HybridSimulator:
         initial_inputs
             External inputs before the first sample (what the first measurement sees).
         """
-        n_steps = duration / self.dt
-        if abs(n_steps - round(n_steps)) > 1e-9:
-            raise SimulationError(
-                f"the sample time {self.dt} s does not divide the duration {duration} s; choose a duration that is "
-                "a whole number of samples"
-            )
-        n_steps = round(n_steps)
+        problem = timing_error(duration, self.dt)
+        if problem:
+            raise SimulationError(problem)
+        n_steps = round(duration / self.dt)
         p = self.plant
         unknown = sorted(set(locked) - set(p.elements))
         if unknown:
