@@ -174,6 +174,9 @@ class ShiftScenario:
         problem = _timing_problem(self.duration, self.dt)  # issue 17: refused before anything runs
         if problem:
             raise ScenarioError(problem)
+        from .limits import MAX_SHIFT_DURATION_S, check_duration  # issue 17: an unbounded duration hangs
+
+        check_duration(self.duration, MAX_SHIFT_DURATION_S, "duration", dt=self.dt, error=ScenarioError)
         object.__setattr__(self, "engine_torque", self._checked_torque())
 
     def _checked_torque(self) -> float:
