@@ -283,15 +283,16 @@ def calibrated_controller(calibration: Calibration, scenario, pedal: float, cont
 
 # ----------------------------------------------------------------------------- reading
 def _parse_shift(name: str, where: str) -> tuple[str, str]:
-    from gearbox_models.shift_table import SHIFT_TABLE
+    from gearbox_models.gearboxes import as_gearbox
 
+    table = as_gearbox(None).table  # calibration files are of the default gearbox (the thesis')
     parts = str(name).replace("->", "-").split("-")
     if len(parts) != 2 or not all(p.strip() for p in parts):
         raise CalibrationError(f"{where}: a shift is written FROM-TO (e.g. '3-4'), found {name!r}")
     a, b = parts[0].strip(), parts[1].strip()
     for g in (a, b):
-        if g not in SHIFT_TABLE:
-            raise CalibrationError(f"{where}: unknown gear {g!r}; gears are {_allowed(SHIFT_TABLE)}")
+        if g not in table:
+            raise CalibrationError(f"{where}: unknown gear {g!r}; gears are {_allowed(table)}")
     return a, b
 
 

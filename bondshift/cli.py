@@ -255,25 +255,43 @@ def cycle(
 
 @app.command()
 def derive(
-    model: Annotated[str, typer.Argument(help="Model name (see `bondshift models`).")],
+    model: Annotated[str, typer.Argument(help="Model or gearbox name (see `bondshift models`), a .json/.yaml "
+                                              "bond-graph file or a .toml/.yaml gearbox file.")],
     latex: Annotated[bool, typer.Option("--latex", help="Print the equations as LaTeX.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON document instead of text.")] = False,
+    mode: Annotated[
+        list[str] | None, typer.Option("--mode", help="Switched element modes, ELEMENT=MODE[,ELEMENT=MODE...] "
+                                                      "(repeatable; a bare name means locked).")
+    ] = None,
 ) -> None:
-    """Assign causality and derive the state equations of a model.
+    """Assign causality and derive the state equations of a model or a gearbox.
 
     Examples: ``bondshift derive seven-speed``, ``bondshift derive seven-speed --latex``,
+    ``bondshift derive zf-8hp70 --mode A=locked,B=locked``, ``bondshift derive my-gearbox.toml``,
     ``bondshift derive dc-motor-gear --json``
     """
     if latex and as_json:
         _usage_error("--latex and --json are two output formats: give one of them")
-    from .models import custom_report
-    from .report import model_report
+    from .gearbox_command import derive_text
 
-    report = custom_report(model)
-    if report is not None:
-        typer.echo(report(latex=latex, as_json=as_json))
-    else:
-        typer.echo(model_report(load_model(model), latex=latex, as_json=as_json))
+    typer.echo(derive_text(model, mode, latex=latex, as_json=as_json))
+
+
+@app.command()
+def gears(
+    gearbox: Annotated[str, typer.Argument(help="Gearbox name (seven-speed, zf-8hp70) or a gearbox file.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON document instead of text.")] = False,
+) -> None:
+    """Propose the shift table of a gearbox from its topology: every engagement combination derived and classified.
+
+    Prints the forward gears by ratio, reverse and neutral, the ratio steps and spread, the single-swap shifts,
+    and (when the gearbox has a table) whether its table is among the proposals.
+
+    Examples: ``bondshift gears zf-8hp70``, ``bondshift gears my-gearbox.toml --json``
+    """
+    from .gearbox_command import gears_text
+
+    typer.echo(gears_text(gearbox, as_json=as_json))
 
 
 @app.command()

@@ -498,7 +498,7 @@ def compare(
     checked = {n: check_settings(n, (settings or {}).get(n)) for n in names}
     plant = build_plant(scenario.friction, scenario.params)
     _, pedal = initial_state(plant, scenario)
-    _, oncoming, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    _, oncoming, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
     runs = {}
     for i, n in enumerate(names):
         if progress:
@@ -545,7 +545,7 @@ def _write(result: Comparison, out_dir: str | Path) -> list[Path]:
     scenario, runs = result.scenario, result.runs
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
     signals = {n: _signals(r, on, off) for n, r in runs.items()}
     figures = save_shift_figures({n: r.results for n, r in runs.items()}, signals, out,
                                  prefix=f"shift_{scenario.from_gear}{scenario.to_gear}",

@@ -57,7 +57,7 @@ import numpy as np
 
 from controllers.phases import Phase
 from controllers.strategy import ShiftSchedule, default_schedule, output_speed_from_vehicle, plan_shift
-from gearbox_models.shift_table import FORWARD_GEARS, shift_elements_of_shift
+from gearbox_models.shift_table import shift_elements_of_shift
 from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameters, rpm
 from simulator import Command, HybridSimulator, Measurement, SimulationOutput
 from simulator.hybrid import IdealActuator
@@ -341,8 +341,8 @@ class CycleSettings:
     friction: str = "coulomb"
 
     def __post_init__(self):
-        if self.start_gear not in FORWARD_GEARS:
-            raise CycleError(f"start_gear must be a forward gear {list(FORWARD_GEARS)}, found {self.start_gear!r}")
+        if not isinstance(self.start_gear, str) or not self.start_gear:
+            raise CycleError(f"start_gear must be a gear name, found {self.start_gear!r}")
         if not (_number(self.start_engine_speed_rpm) and 1000.0 <= self.start_engine_speed_rpm <= 6000.0):
             raise CycleError(f"start_engine_speed_rpm must be in 1000..6000 rpm, found {self.start_engine_speed_rpm!r}")
         for name in ("dt", "min_gear_time", "pedal_steady_time", "pedal_tolerance", "max_shift_time",
@@ -508,8 +508,9 @@ class CycleSupervisor:
 
     def hold(self, pedal: float, grade: float) -> Command:
         """Hold the engaged gear: its elements at their maximum, the others open, no intervention."""
-        locked = _locked_elements(self.gear)
-        cap = {e: (_pack(e).max_dynamic_torque if e in locked and e != LOCKUP else 0.0) for e in self.elements}
+        gb = self.params.gearbox
+        locked = _locked_elements(self.gear, gb)
+        cap = {e: (_pack(e, gb).max_dynamic_torque if e in locked and e != LOCKUP else 0.0) for e in self.elements}
         cap[LOCKUP] = LOCKUP_CAPACITY
         return Command({"pedal": pedal, "tau_int": 0.0, "grade": grade}, cap)
 
@@ -594,7 +595,7 @@ class CycleSupervisor:
         rec.end = t
         ctl = rec.controller
         rec.timeouts = int(ctl.machine.timeouts if hasattr(ctl, "machine") else ctl.timeouts)
-        rec.completed = _completed(rec, locked)
+        rec.completed = _completed(rec, locked, self.params.gearbox)
         self.gear = rec.to_gear
         self._active = None
 
@@ -735,17 +736,21 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
     n = duration / settings.dt
     if not (duration > 0 and abs(n - round(n)) < 1e-9):
         raise CycleError(f"duration {duration} s must be positive and a whole number of dt = {settings.dt} s")
+    gb = params.gearbox
+    if settings.start_gear not in gb.forward_gears:
+        raise CycleError(f"start_gear must be a forward gear of {gb.name} {list(gb.forward_gears)}, found "
+                         f"{settings.start_gear!r}")
     plant = build_plant(settings.friction, params, 1.0, CYCLE_ATOL)
     supervisor = CycleSupervisor(prof, controller, settings, schedule, params, plant.elements, calibration)
     p0, g0 = prof.pedal_at(0.0), prof.grade_at(0.0)
     storage = steady_state(plant, settings.start_gear, settings.start_engine_speed_rpm, p0, g0, params)
-    capacity = gear_capacities(plant, settings.start_gear)
-    actuators = {e: _actuator(e, capacity[e], settings.hydraulic) for e in plant.elements}
+    capacity = gear_capacities(plant, settings.start_gear, gb)
+    actuators = {e: _actuator(e, capacity[e], settings.hydraulic, gb) for e in plant.elements}
     sim = HybridSimulator(plant, dt=settings.dt, actuators=actuators)
     t0 = time.perf_counter()
     try:
-        raw = sim.run(duration, storage, _locked_elements(settings.start_gear), _reporting(supervisor, progress,
-                                                                                       duration, settings.dt),
+        raw = sim.run(duration, storage, _locked_elements(settings.start_gear, gb),
+                      _reporting(supervisor, progress, duration, settings.dt),
                       initial_capacity=capacity, initial_inputs={"pedal": p0, "grade": g0})
     except RuntimeError as exc:
         t, _ = supervisor.gear_trace[-1] if supervisor.gear_trace else (0.0, "")
@@ -755,12 +760,13 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
         raise CycleError(f"the plant integration failed at t = {t:.2f} s {where}: {exc}") from exc
     wall = time.perf_counter() - t0
     t_end = float(raw.time[-1])
-    supervisor.finish(t_end, _locked_at(raw, settings.start_gear, t_end))
+    supervisor.finish(t_end, _locked_at(raw, settings.start_gear, t_end, gb))
     results = _cycle_results(raw, plant, supervisor, prof, controller, params)
     for k, rec in enumerate(supervisor.records):
         rec.metrics = _shift_metrics(results, rec, plant)
         nxt = supervisor.records[k + 1].start if k + 1 < len(supervisor.records) else t_end
-        rec.completed = _completed(rec, _locked_at(raw, settings.start_gear, min(rec.end + SETTLE_TIME, nxt, t_end)))
+        rec.completed = _completed(rec, _locked_at(raw, settings.start_gear, min(rec.end + SETTLE_TIME, nxt, t_end),
+                                                   gb), gb)
     shifts = [rec.row() for rec in supervisor.records]
     results = Results(results.time, results.signals, units=results.units, mode_switches=results.mode_switches,
                       phases=results.phases, metadata={**results.metadata, "shifts": _jsonable_rows(shifts)})
@@ -768,11 +774,11 @@ def run_cycle(profile: str | Path | PedalProfile = "thesis", controller: str = "
                        energy_report(raw, plant), raw, wall)
 
 
-def _actuator(element: str, capacity: float, hydraulic: bool):
+def _actuator(element: str, capacity: float, hydraulic: bool, gearbox):
     if hydraulic and element != LOCKUP:
         from gearbox_models.actuator import HydraulicActuator
 
-        act = HydraulicActuator(clutch=_pack(element))
+        act = HydraulicActuator(clutch=_pack(element, gearbox))
         act.reset(capacity)
         return act
     return IdealActuator(capacity)
@@ -782,9 +788,9 @@ SETTLE_TIME = 0.5
 """A shift counts as completed when its elements are right within this long after its end [s]."""
 
 
-def _locked_at(raw: SimulationOutput, start_gear: str, t: float) -> frozenset[str]:
+def _locked_at(raw: SimulationOutput, start_gear: str, t: float, gearbox) -> frozenset[str]:
     """The locked elements at time ``t`` [s]: the start gear's plus the recorded switches up to ``t``."""
-    locked = set(_locked_elements(start_gear))
+    locked = set(_locked_elements(start_gear, gearbox))
     for sw in raw.mode_switches:
         if sw.time > t:
             break
@@ -795,9 +801,9 @@ def _locked_at(raw: SimulationOutput, start_gear: str, t: float) -> frozenset[st
     return frozenset(locked)
 
 
-def _completed(rec: ShiftRecord, locked: frozenset[str]) -> bool:
+def _completed(rec: ShiftRecord, locked: frozenset[str], gearbox) -> bool:
     """Oncoming locked, offgoing released (in ``locked``) and every phase of the sequence run."""
-    off, on, _ = shift_elements_of_shift(rec.from_gear, rec.to_gear)
+    off, on, _ = shift_elements_of_shift(rec.from_gear, rec.to_gear, gearbox)
     names = {n for n, _, _ in rec.phases(rec.end)}
     return (GEARBOX_PREFIX + on in locked and GEARBOX_PREFIX + off not in locked
             and {"PREP", "TORQUE", "SPEED", "REINST"} <= names)

@@ -185,10 +185,9 @@ def plan_for(scenario: ShiftScenario):
 
 
 def _limits(scenario: ShiftScenario) -> dict[str, float]:
-    from gearbox_models.parameters import DEFAULT_CLUTCHES
-
-    off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
-    out = {GEARBOX_PREFIX + e: DEFAULT_CLUTCHES[e].max_dynamic_torque for e in (off, on, *stay)}
+    gb = scenario.params.gearbox
+    off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, gb)
+    out = {GEARBOX_PREFIX + e: gb.pack(e).max_dynamic_torque for e in (off, on, *stay)}
     return out
 
 
@@ -283,12 +282,11 @@ def _speed_phase(run: ShiftRun) -> tuple[float, float] | None:
 
 def _extra_metrics(run: ShiftRun, controller) -> dict:
     """The metrics this module adds (see the module docstring)."""
-    from gearbox_models.parameters import DEFAULT_CLUTCHES
     from simulator.metrics import compute_metrics, jerk, peak_abs, vdv
 
     res = run.results
-    bounds = {f"cap_{e}": (0.0, DEFAULT_CLUTCHES[e].max_dynamic_torque) for e in DEFAULT_CLUTCHES
-              if f"cap_{e}" in res.signals}
+    packs = run.scenario.params.gearbox.packs
+    bounds = {f"cap_{e}": (0.0, pack.max_dynamic_torque) for e, pack in packs.items() if f"cap_{e}" in res.signals}
     # the engine may be cut by at most c_max of its torque, and raised up to its full-load torque
     boost = full_load_limit(run.scenario) - run.scenario.engine_torque
     bounds["tau_int"] = (-boost * (1 + 1e-9), MAX_CUT_FRACTION * run.scenario.engine_torque)
@@ -348,7 +346,7 @@ def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4
     run = run_shift(scenario, ctl, kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl))
-    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
     final = final_locked(run)
     m.update(controller=kind, target_s=float(duration), wall_time_s=run.wall_time_s,
              oncoming_locked=GEARBOX_PREFIX + on in final, offgoing_released=GEARBOX_PREFIX + off not in final)

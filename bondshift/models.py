@@ -34,10 +34,26 @@ def custom_report(name: str):
     return REPORTS.get(name)
 
 
+def gearbox_for(name: str):
+    """The :class:`~gearbox_models.gearbox.Gearbox` that ``name`` means (a library name or a
+    gearbox file), or ``None`` when it names another model."""
+    from gearbox_models.gearbox_file import is_gearbox_file
+    from gearbox_models.gearboxes import GEARBOXES, load_gearbox
+
+    if name in GEARBOXES or is_gearbox_file(name):
+        return load_gearbox(name)
+    return None
+
+
 def load_model(name: str) -> BondGraph:
-    """Build the bond graph registered as ``name``, or load it from a .json/.yaml file."""
+    """Build the bond graph registered as ``name``, or load it from a .json/.yaml bond-graph file
+    or a .toml/.yaml gearbox file."""
     from pathlib import Path
 
+    from gearbox_models.gearbox_file import is_gearbox_file
+
+    if is_gearbox_file(name):
+        return gearbox_for(name).bond_graph()
     if Path(name).suffix.lower() in (".json", ".yaml", ".yml"):
         from bondgraph.io import load
 
@@ -51,9 +67,12 @@ def load_model(name: str) -> BondGraph:
 
 
 def parse_mode(items: list[str] | None) -> dict[str, str]:
-    """``["Cl2=locked", ...]`` -> ``{"Cl2": "locked"}``; a bare name means locked."""
+    """``["Cl2=locked", "A=locked,B"]`` -> ``{"Cl2": "locked", "A": "locked", "B": "locked"}``.
+
+    Items may hold several comma-separated entries; a bare name means locked.
+    """
     out = {}
-    for item in items or []:
+    for item in (part for entry in items or [] for part in entry.split(",") if part.strip()):
         name, sep, mode = item.partition("=")
         if not name:
             raise ValueError(f"--mode {item!r}: expected ELEMENT=MODE, e.g. --mode Cl2=locked")

@@ -26,9 +26,10 @@ def model_summary(model: Model) -> dict:
     }
 
 
-def model_report(graph: BondGraph, *, latex: bool = False, as_json: bool = False) -> str:
-    """Derive ``graph`` and describe the result as text, LaTeX or JSON."""
-    model = graph.derive()
+def model_report(graph: BondGraph, *, latex: bool = False, as_json: bool = False,
+                 mode: dict[str, str] | None = None) -> str:
+    """Derive ``graph`` (in ``mode``, default every switched element's default) and describe it."""
+    model = graph.derive(mode)
     if as_json:
         return json.dumps(model_summary(model), indent=2)
     if latex:

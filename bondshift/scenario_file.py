@@ -243,12 +243,25 @@ def parse_shift(text: str) -> tuple[str, str]:
     return parts[0].strip(), parts[1].strip()
 
 
-def _gear(path: Path, value: Any, key: str) -> str:
-    from gearbox_models.shift_table import SHIFT_TABLE
-
+def _gear(path: Path, value: Any, key: str, gears: Sequence[str]) -> str:
     if isinstance(value, int) and not isinstance(value, bool):
         value = str(value)  # from_gear = 3 means gear "3"
-    return _choice(path, _string(path, value, key), key, list(SHIFT_TABLE), "gear")
+    return _choice(path, _string(path, value, key), key, list(gears), "gear")
+
+
+def _gearbox_gears(path: Path, table: Mapping[str, Any]) -> tuple[str, ...]:
+    """The gears of the file's gearbox (``scenario.gearbox``, a library name or a gearbox file; default the thesis')."""
+    from gearbox_models.gearboxes import load_gearbox
+
+    name = table.get("gearbox") or None
+    if name is not None:
+        name = _string(path, name, "scenario.gearbox")
+        if not Path(name).is_absolute() and Path(name).suffix and (path.parent / name).is_file():
+            name = str(path.parent / name)  # a gearbox file beside the scenario file
+    try:
+        return tuple(load_gearbox(name).table)
+    except ValueError as exc:
+        raise ScenarioFileError(path, "scenario.gearbox", str(exc)) from None
 
 
 def _scalar(path: Path, value: Any, key: str, kind: type) -> Any:
@@ -270,6 +283,7 @@ def _scenario(path: Path, value: Any) -> dict[str, Any]:
     if "shift" in table and {"from_gear", "to_gear"} & set(table):
         raise ScenarioFileError(path, "scenario.shift", "give either shift or from_gear/to_gear, not both")
     out: dict[str, Any] = {}
+    known = _gearbox_gears(path, table)
     for k, v in table.items():
         key = f"scenario.{k}"
         if k == "shift":
@@ -277,9 +291,13 @@ def _scenario(path: Path, value: Any) -> dict[str, Any]:
                 gears = parse_shift(_string(path, v, key))
             except ValueError as exc:
                 raise ScenarioFileError(path, key, str(exc)) from None
-            out["from_gear"], out["to_gear"] = (_gear(path, g, key) for g in gears)
+            out["from_gear"], out["to_gear"] = (_gear(path, g, key, known) for g in gears)
         elif k in ("from_gear", "to_gear"):
-            out[k] = _gear(path, v, key)
+            out[k] = _gear(path, v, key, known)
+        elif k == "gearbox":
+            name = _string(path, v, key)
+            beside = path.parent / name
+            out[k] = str(beside) if Path(name).suffix and not Path(name).is_absolute() and beside.is_file() else name
         elif k == "friction":
             from gearbox_models.friction import FRICTION_MODELS
 

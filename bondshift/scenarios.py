@@ -29,9 +29,10 @@ from controllers.phases import ShiftType, classify_shift
 from controllers.ramps import RampSettings, RampShiftController
 from gearbox_models.actuator import DEFAULT_ACTUATOR, ActuatorParameters, HydraulicActuator
 from gearbox_models.friction import friction_model
-from gearbox_models.parameters import DEFAULT_CLUTCHES, ClutchPack
+from gearbox_models.gearboxes import as_gearbox
+from gearbox_models.parameters import ClutchPack
 from gearbox_models.powertrain import engine_drag_torque, full_load_torque, pedal_for_torque, powertrain
-from gearbox_models.shift_table import SHIFT_TABLE, analyse_gear, shift_elements_of_shift
+from gearbox_models.shift_table import analyse_gear, shift_elements_of_shift
 from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameters, rpm
 from simulator import FrictionSpec, HybridPlant, HybridSimulator, SimulationOutput
 from simulator.hybrid import IdealActuator
@@ -131,6 +132,10 @@ class ShiftScenario:
     actuator_lag_scale
         Plant's hydraulic pressure time constant over the nominal 30 ms [-], > 0 (only with
         ``hydraulic``); the controllers' actuator models are unchanged.
+    gearbox
+        A library gearbox name (``seven-speed``, ``zf-8hp70``) or a gearbox file; the
+        powertrain of ``params`` is rebuilt around it.  Empty: the gearbox of ``params`` (the
+        thesis' 7-speed by default).
     params
         The powertrain parameters.
 
@@ -154,15 +159,27 @@ class ShiftScenario:
     hydraulic: bool = True
     friction_scale: float = 1.0
     actuator_lag_scale: float = 1.0
+    gearbox: str = ""
     params: PowertrainParameters = field(default=DEFAULT_POWERTRAIN, compare=False)
 
     def __post_init__(self):
-        for g in (self.from_gear, self.to_gear):
-            if g not in SHIFT_TABLE:
-                raise ScenarioError(f"unknown gear {g!r}; gears are {list(SHIFT_TABLE)}")
-        shift_elements_of_shift(self.from_gear, self.to_gear)  # raises for a non-single-step shift
         if not isinstance(self.params, PowertrainParameters):
             raise ScenarioError(f"params must be a PowertrainParameters, found {type(self.params).__name__}")
+        if self.gearbox:  # a library name or a gearbox file: the powertrain is built around it
+            from gearbox_models.gearboxes import load_gearbox
+
+            try:
+                gb = load_gearbox(self.gearbox)
+            except ValueError as exc:
+                raise ScenarioError(f"gearbox: {exc}") from None
+            if gb != self.params.gearbox:
+                object.__setattr__(self, "params", replace(self.params, gearbox=gb))
+        table = self.params.gearbox.table
+        for g in (self.from_gear, self.to_gear):
+            if g not in table:
+                raise ScenarioError(f"unknown gear {g!r} of {self.params.gearbox.name}; gears are {list(table)}")
+        # raises for a non-single-step shift
+        shift_elements_of_shift(self.from_gear, self.to_gear, self.params.gearbox)
         if not (_finite(self.engine_speed_rpm) and self.engine_speed_rpm > 0):
             raise ScenarioError(f"engine_speed_rpm must be a positive number [rpm], found {self.engine_speed_rpm!r}")
         for name in ("friction_scale", "actuator_lag_scale"):
@@ -240,7 +257,7 @@ def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAUL
         if el.name == LOCKUP:
             specs[el.name] = FrictionSpec.coulomb(static_ratio=1.2)
             continue
-        pack = DEFAULT_CLUTCHES[el.name.removeprefix(GEARBOX_PREFIX)]
+        pack = params.gearbox.pack(el.name.removeprefix(GEARBOX_PREFIX))
         law = friction_model(friction).for_clutch(pack)
         spec = FrictionSpec.from_law(law)
         if friction_scale != 1.0:
@@ -257,8 +274,8 @@ def shift_actuator_parameters(scenario: ShiftScenario) -> ActuatorParameters:
     return replace(DEFAULT_ACTUATOR, time_constant=DEFAULT_ACTUATOR.time_constant * scenario.actuator_lag_scale)
 
 
-def _locked_elements(gear: str) -> frozenset[str]:
-    return frozenset({*(GEARBOX_PREFIX + e for e in SHIFT_TABLE[gear]), LOCKUP})
+def _locked_elements(gear: str, gearbox) -> frozenset[str]:
+    return frozenset({*(GEARBOX_PREFIX + e for e in gearbox.table[gear]), LOCKUP})
 
 
 def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str, float], float]:
@@ -279,10 +296,14 @@ def initial_state(plant: HybridPlant, scenario: ShiftScenario) -> tuple[dict[str
     return storage, pedal
 
 
-def gear_capacities(plant: HybridPlant, gear: str) -> dict[str, float]:
-    """Capacity of every element holding ``gear`` [N m]: its locked elements at their pack maximum, LU closed."""
-    locked = _locked_elements(gear)
-    return {e: (LOCKUP_CAPACITY if e == LOCKUP else _pack(e).max_dynamic_torque if e in locked else 0.0)
+def gear_capacities(plant: HybridPlant, gear: str, gearbox=None) -> dict[str, float]:
+    """Capacity of every element holding ``gear`` [N m]: its locked elements at their pack maximum, LU closed.
+
+    ``gearbox`` default: the default gearbox.
+    """
+    gb = as_gearbox(gearbox)
+    locked = _locked_elements(gear, gb)
+    return {e: (LOCKUP_CAPACITY if e == LOCKUP else _pack(e, gb).max_dynamic_torque if e in locked else 0.0)
             for e in plant.elements}
 
 
@@ -298,13 +319,13 @@ def steady_state(plant: HybridPlant, gear: str, engine_speed_rpm: float, pedal: 
     dict
         Speed [rad/s] of every inertia and effort [N m] of the compliance, by element.
     """
-    locked = _locked_elements(gear)
+    locked = _locked_elements(gear, params.gearbox)
     mode = plant.mode(locked)
     w_e = rpm(engine_speed_rpm)
     ratio = gear_numbers(gear, params)[0]
     v = w_e / (ratio * params.final_drive_ratio) * params.wheel_radius
     u = np.array([pedal, 0.0, grade])
-    capacities = gear_capacities(plant, gear)
+    capacities = gear_capacities(plant, gear, params.gearbox)
     cap = np.array([capacities[e] for e in plant.elements])
     sigma = np.ones(len(plant.elements))
     names = [plant.graph.elements[n] for n in mode.state_elements]
@@ -334,22 +355,21 @@ def _initial_capacity(element: str, locked: frozenset[str], scenario: ShiftScena
         return LOCKUP_CAPACITY
     if element not in locked:
         return 0.0
-    return _pack(element).max_dynamic_torque
+    return _pack(element, scenario.params.gearbox).max_dynamic_torque
 
 
-def _pack(element: str) -> ClutchPack:
-    return DEFAULT_CLUTCHES[element.removeprefix(GEARBOX_PREFIX)]
+def _pack(element: str, gearbox) -> ClutchPack:
+    return gearbox.pack(element.removeprefix(GEARBOX_PREFIX))
 
 
 @cache
 def gear_numbers(gear: str, params: PowertrainParameters = DEFAULT_POWERTRAIN) -> tuple[float, dict[str, float]]:
     """``(ratio, static torque per unit input of each engaged element)`` of a gear, as numbers.
 
-    Derived symbolically once per gear and parameter set (the set-up cost of a scenario).
+    Derived once per gear and gearbox (the set-up cost of a scenario).
     """
-    sub = params.gearbox.substitutions()
-    a = analyse_gear(gear)
-    return float(a.ratio.subs(sub)), {k: float(v.subs(sub)) for k, v in a.static_torques.items()}
+    a = analyse_gear(gear, params.gearbox)
+    return float(a.ratio), {k: float(v) for k, v in a.static_torques.items()}
 
 
 def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSettings = DEFAULT_RAMP, *,
@@ -364,12 +384,13 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
         Timing and levels.
     input_inertia
         Inertia at the input shaft in the speed phase [kg m^2]; default engine, pump and
-        turbine plus R3 and C3 reflected (:func:`_input_side_inertia`, the baseline of the
-        3 -> 4 head to head, which is below the derived speed-phase inertia,
-        :attr:`controllers.strategy.ShiftPlan.input_inertia`, of every shift).
+        turbine plus the gearbox members rigid with the input, reflected (:func:`_input_side_inertia`;
+        R3 and C3 in the thesis' gearbox: the baseline of the 3 -> 4 head to head, which is below
+        the derived speed-phase inertia, :attr:`controllers.strategy.ShiftPlan.input_inertia`, of
+        every shift).
     """
-    off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
     p = scenario.params
+    off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, p.gearbox)
     (ratio_old, static_old), (ratio_new, static_new) = gear_numbers(scenario.from_gear, p), gear_numbers(
         scenario.to_gear, p
     )
@@ -377,7 +398,7 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
     drop = w_e * (1 - ratio_new / ratio_old)
     if input_inertia is None:
         input_inertia = p.engine_pump_inertia + p.turbine_inertia + _input_side_inertia(p)
-    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in (off, on, *stay)}
+    limits = {GEARBOX_PREFIX + e: _pack(e, p.gearbox).max_dynamic_torque for e in (off, on, *stay)}
     limits[LOCKUP] = LOCKUP_CAPACITY
     return RampShiftController(
         oncoming=GEARBOX_PREFIX + on,
@@ -398,7 +419,7 @@ def ramp_controller(scenario: ShiftScenario, pedal: float, settings: RampSetting
 def controller_limits(plan) -> dict[str, float]:
     """Largest request per element [N m] for a shift controller of ``plan``: the engaged packs and the lock-up."""
     engaged = (*plan.staying, plan.oncoming, plan.offgoing)
-    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
+    limits = {GEARBOX_PREFIX + e: plan.capacities[e] for e in engaged}
     limits[LOCKUP] = LOCKUP_CAPACITY
     return limits
 
@@ -437,10 +458,16 @@ def pid_for_plan(plan, *, inputs: dict[str, float], dt: float = 0.01, gains=None
 
 
 def _input_side_inertia(p: PowertrainParameters) -> float:
-    """Gearbox inertia on the input side in the speed phase [kg m^2] (R3 and C3 reflected)."""
-    g = p.gearbox
-    k3 = g.h3 / (1 + g.h3)
-    return g.I_R3 + g.I_C3 * k3**2
+    """Inertia of the gearbox members rigid with the input, reflected to it [kg m^2].
+
+    :math:`\\sum_m I_m g_m^2` over :func:`~gearbox_models.kinematics.rigid_with_input`
+    (the thesis' gearbox: :math:`I_{R3} + I_{C3} (h_3/(1+h_3))^2`).
+    """
+    from gearbox_models.kinematics import rigid_with_input
+
+    gb = p.gearbox
+    inertia = {m: float(v) for m, v in gb.inertias}
+    return sum(inertia.get(m, 0.0) * g**2 for m, g in rigid_with_input(gb).items() if gb.has_inertia(m))
 
 
 ENERGY_GROUPS = {
@@ -497,13 +524,14 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
     plant = build_plant(scenario.friction, scenario.params, scenario.friction_scale)
     storage, pedal = initial_state(plant, scenario)
     controller = controller or ramp_controller(scenario, pedal)
-    locked = _locked_elements(scenario.from_gear)
-    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear)
+    gb = scenario.params.gearbox
+    locked = _locked_elements(scenario.from_gear, gb)
+    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, gb)
     hydraulics = shift_actuator_parameters(scenario)
     actuators = {}
     for e in plant.elements:
         if scenario.hydraulic and e.removeprefix(GEARBOX_PREFIX) in (on, off):
-            act = HydraulicActuator(clutch=_pack(e), parameters=hydraulics)
+            act = HydraulicActuator(clutch=_pack(e, gb), parameters=hydraulics)
             act.reset(_initial_capacity(e, locked, scenario))
             actuators[e] = act
         else:
@@ -535,7 +563,8 @@ def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[floa
     engine is at its drag with the fuel cut off, so it cannot be cut further, and the
     thesis' shift logic raises it in no shift type.
     """
-    out = {f"cap_{e.removeprefix(GEARBOX_PREFIX)}": (0.0, _pack(e).max_dynamic_torque * (1 + 1e-9))
+    out = {f"cap_{e.removeprefix(GEARBOX_PREFIX)}": (0.0, _pack(e, scenario.params.gearbox).max_dynamic_torque
+                                                     * (1 + 1e-9))
            for e in plant.elements if e != LOCKUP}
     reserve = max(0.0, full_load_limit(scenario) - scenario.engine_torque) if scenario.engine_torque > 0 else 0.0
     out["tau_int"] = (-reserve * (1 + 1e-9), max(scenario.engine_torque, 0.0))
@@ -544,7 +573,7 @@ def _bounds(scenario: ShiftScenario, plant: HybridPlant) -> dict[str, tuple[floa
 
 def final_locked(run: ShiftRun) -> frozenset[str]:
     """The elements locked at the end of ``run`` (the initial gear's plus the recorded switches)."""
-    locked = set(_locked_elements(run.scenario.from_gear))
+    locked = set(_locked_elements(run.scenario.from_gear, run.scenario.params.gearbox))
     for sw in run.raw.mode_switches:
         if sw.new == "locked":
             locked.add(sw.element)

@@ -415,12 +415,13 @@ def _check_value(name: str, v, where: str):
         if v not in FRICTION_MODELS:
             raise SweepError(f"{where}: unknown friction model {v!r}; allowed: {_allowed(FRICTION_MODELS)}")
     elif name in ("shift", "from_gear", "to_gear"):
-        from gearbox_models.shift_table import SHIFT_TABLE
+        from gearbox_models.gearboxes import as_gearbox
 
+        table = as_gearbox(None).table  # sweeps run the default gearbox (the thesis')
         gears = _parse_shift(v, where) if name == "shift" else (v,)
         for g in gears:
-            if g not in SHIFT_TABLE:
-                raise SweepError(f"{where}: unknown gear {g!r}; gears are {_allowed(SHIFT_TABLE)}")
+            if g not in table:
+                raise SweepError(f"{where}: unknown gear {g!r}; gears are {_allowed(table)}")
     return v
 
 

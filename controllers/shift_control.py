@@ -583,23 +583,31 @@ def _speed_pid(plan: ShiftPlan, gains: PIDGains, dt: float, duration: float, cap
 
 
 # ============================================================================== MPC law
-_GEARBOX_INPUTS = ("tau_Cl1", "tau_Cl2", "tau_Cl3", "tau_Cl4", "tau_Br1", "tau_Br2", "tau_out", "tau_in")
-_OUTPUTS = {"w_R3": "f(set3.I_R3)", "w_R2": "f(rav.I_R2)"}
+_OUTPUT_NAMES = ("w_R3", "w_R2")
+"""The prediction model's outputs: input and output speed (named as in the thesis' 7-speed)."""
+
+
+def _gearbox_inputs(gb) -> tuple[str, ...]:
+    return (*(f"tau_{e}" for e in gb.element_names), "tau_out", "tau_in")
 
 
 @cache
 def _gearbox_functions(params, locked: tuple[str, ...] = ("Cl2",)):
-    """Generated functions of a gearbox mode (default the 3->4 speed phase: Cl2 locked), engine side lumped into R3."""
-    from codegen import make_functions
-    from gearbox_models.seven_speed import seven_speed
+    """Generated functions of a gearbox mode (default the 3->4 speed phase: Cl2 locked), engine side lumped
+    into the input member."""
+    from dataclasses import replace
 
-    g = params.gearbox
-    inertias = dict(params.gearbox_inertias)
-    inertias["R3"] = inertias["R3"] + params.engine_pump_inertia + params.turbine_inertia
-    graph = seven_speed(g.h1, g.h2, g.h3, inertias=inertias)
+    from codegen import make_functions
+
+    gb = params.gearbox
+    inertias = dict(gb.inertias)
+    inertias[gb.input] = inertias[gb.input] + params.engine_pump_inertia + params.turbine_inertia
+    graph = replace(gb, inertias=tuple(inertias.items())).bond_graph()
+    outputs = dict(zip(_OUTPUT_NAMES, (f"f({gb.inertia_element(gb.input)})", f"f({gb.inertia_element(gb.output)})"),
+                       strict=True))
     name = "speed_phase_34" if locked == ("Cl2",) else "mode_" + "_".join(locked)
-    return make_functions(graph.derive({e: "locked" for e in locked}), _OUTPUTS, parameters={}, jacobians=False,
-                          inputs=list(_GEARBOX_INPUTS), name=name)
+    return make_functions(graph.derive({e: "locked" for e in locked}), outputs, parameters={}, jacobians=False,
+                          inputs=list(_gearbox_inputs(gb)), name=name)
 
 
 class ModelInversion:
@@ -626,7 +634,8 @@ class ModelInversion:
         from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
         params = DEFAULT_POWERTRAIN if params is None else params
-        i1, iout, iin = (_GEARBOX_INPUTS.index(n) for n in ("tau_Cl1", "tau_out", "tau_in"))
+        names = _gearbox_inputs(params.gearbox)
+        i1, iout, iin = (names.index(n) for n in ("tau_Cl1", "tau_out", "tau_in"))
         _, B, C, _ = _gearbox_functions(params, ("Cl2", "Cl3")).continuous()
         row = (C @ B)[1]
         self._torque = (row[i1], row[iout], row[iin])
@@ -686,13 +695,12 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
         the default actuator of the Cl1 pack).
     """
     from gearbox_models.actuator import HydraulicActuator
-    from gearbox_models.parameters import DEFAULT_CLUTCHES
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
     params = DEFAULT_POWERTRAIN if params is None else params
-    actuator = HydraulicActuator(clutch=DEFAULT_CLUTCHES["Cl1"]) if actuator is None else actuator
+    actuator = HydraulicActuator(clutch=params.gearbox.pack("Cl1")) if actuator is None else actuator
     base = LinearPredictionModel.from_mode_functions(
-        _gearbox_functions(params), dt, mv=["tau_Cl1"], md=list(MODEL_MD), outputs=list(_OUTPUTS),
+        _gearbox_functions(params), dt, mv=["tau_Cl1"], md=list(MODEL_MD), outputs=list(_OUTPUT_NAMES),
         actuators={"tau_Cl1": actuator}, disturbance="auto")
     B_md = np.hstack([base.B_md, base.B])
     D_md = np.hstack([base.D_md, np.zeros((base.C.shape[0], 1))])
@@ -839,9 +847,10 @@ class MPCSpeedLaw:
         if trajectory is not None and not (mimo and isinstance(trajectory, OutputTorquePath)):
             raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
                                     f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
-        if (plan.from_gear, plan.to_gear, plan.shift_type.value) != ("3", "4", "POUS"):
-            raise ShiftControlError(f"the MPC's prediction model is the 3->4 speed phase; found the "
-                                    f"{plan.shift_type.value} {plan.from_gear}->{plan.to_gear}")
+        if (plan.gearbox, plan.from_gear, plan.to_gear, plan.shift_type.value) != ("seven-speed", "3", "4", "POUS"):
+            raise ShiftControlError(f"the MPC's prediction model is the seven-speed's 3->4 POUS speed phase; found "
+                                    f"the {plan.shift_type.value} {plan.from_gear}->{plan.to_gear} of {plan.gearbox} "
+                                    "(use ramp or pid for it)")
         if tuning is None:
             tuning = MIMO_MPC_TUNING if mimo else MPC_TUNING
         if not isinstance(tuning, MPCTuning):
@@ -855,9 +864,9 @@ class MPCSpeedLaw:
                               settings)
         if actuator is None:
             from gearbox_models.actuator import HydraulicActuator
-            from gearbox_models.parameters import DEFAULT_CLUTCHES
+            from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
-            actuator = HydraulicActuator(clutch=DEFAULT_CLUTCHES[plan.oncoming])
+            actuator = HydraulicActuator(clutch=(params or DEFAULT_POWERTRAIN).gearbox.pack(plan.oncoming))
         self.model = speed_phase_model(params, self.dt, self.mimo, actuator)
         self.mpc = LinearMPC(self.model, tuning.settings(self.mimo), solver=solver, fallback_solver=fallback_solver)
         obs = DisturbanceObserver(self.model, process_noise=tuning.process_noise,

@@ -20,7 +20,8 @@ Three layers, all numeric at run time:
   :data:`~controllers.phases.SEQUENCES`) with exit conditions on measured signals and
   timeouts as a safety net, and logs every phase.
 
-The gears are the names of the shift table (``"1"`` .. ``"7"``).
+The gears are the names of the gearbox's shift table (``"1"`` .. ``"7"`` for the thesis' 7-speed,
+the default; every function takes the gearbox as ``params``).
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from gearbox_models.parameters import DEFAULT_GEARBOX, GearboxParameters
-from gearbox_models.shift_table import FORWARD_GEARS, SHIFT_TABLE, analyse_gear, shift_elements_of_shift
+from gearbox_models.gearbox import Gearbox
+from gearbox_models.gearboxes import as_gearbox
+from gearbox_models.parameters import GearboxParameters
+from gearbox_models.shift_table import analyse_gear, shift_elements_of_shift
 
 from .phases import SEQUENCES, Phase, ShiftType, classify_shift
 
@@ -113,33 +116,34 @@ class GearData:
     reflected_inertia: float
 
 
-@cache
-def _symbolic_gear(gear: str):
-    a = analyse_gear(gear)
-    return a.ratio, dict(a.static_torques), a.reflected_inertia
+GearboxLike = Gearbox | GearboxParameters | str | None
+"""A gearbox, its library name or file, the thesis' parameters, or ``None`` for the default."""
 
 
-@cache
-def gear_data(gear: str, params: GearboxParameters = DEFAULT_GEARBOX) -> GearData:
-    """The derived gear ``gear`` with the numbers of ``params`` substituted (cached).
+def gear_data(gear: str, params: GearboxLike = None) -> GearData:
+    """The derived gear ``gear`` of gearbox ``params`` with its numbers (cached per gearbox).
 
-    The first call per gear derives the mode from the bond graph (about 0.5-1 s); later
-    calls, also for other parameters, only substitute.
+    The first call per gear and gearbox derives the mode from the bond graph (0.05-0.2 s).
 
     Raises
     ------
     ShiftPlanError
-        For a gear that is not in the shift table.
+        For a gear that is not in the gearbox's shift table.
     """
-    if gear not in SHIFT_TABLE:
-        raise ShiftPlanError(f"unknown gear {gear!r}; gears are {list(SHIFT_TABLE)}")
-    ratio, static, inertia = _symbolic_gear(gear)
-    sub = params.substitutions()
+    return _gear_data(str(gear), as_gearbox(params))
+
+
+@cache
+def _gear_data(gear: str, gb: Gearbox) -> GearData:
+    if gear not in gb.table:
+        raise ShiftPlanError(f"unknown gear {gear!r} of {gb.name}; gears are {list(gb.table)}")
+    gb.require_numeric("planning a shift")
+    a = analyse_gear(gear, gb)
     return GearData(
         gear=gear,
-        ratio=float(ratio.subs(sub)),
-        static_torques=MappingProxyType({k: float(v.subs(sub)) for k, v in static.items()}),
-        reflected_inertia=float(inertia.subs(sub)),
+        ratio=float(a.ratio),
+        static_torques=MappingProxyType({k: float(v) for k, v in a.static_torques.items()}),
+        reflected_inertia=float(a.reflected_inertia),
     )
 
 
@@ -177,14 +181,12 @@ class SpeedPhaseMotion:
     slip_gains: Mapping[str, float]
 
 
-@cache
-def _symbolic_motion(staying: frozenset[str]):
+def _motion_jacobians(staying: frozenset[str], gb: Gearbox):
     import sympy as sp
 
     from gearbox_models.modes import analyse_mode, slip_speed_outputs
-    from gearbox_models.seven_speed import SHIFT_ELEMENTS
 
-    mode = analyse_mode(staying)
+    mode = analyse_mode(staying, gb)
     if mode.model is None or mode.model.n_states != 2:
         raise ShiftPlanError(
             f"locking only {sorted(staying)} gives a mode that is {mode.kind} ({mode.reason}); a speed phase needs "
@@ -192,26 +194,29 @@ def _symbolic_motion(staying: frozenset[str]):
         )
     m = mode.model
     x = sp.Matrix(m.states)
-    slips = slip_speed_outputs(m)
+    slips = slip_speed_outputs(m, gb)
     jac = [sp.Matrix([s]).jacobian(x) for s in slips]
-    names = (*SHIFT_ELEMENTS, "w_out", "w_in")
+    names = (*gb.element_names, "w_out", "w_in")
     return dict(zip(names, jac, strict=True)), m.mass_matrix
 
 
-@cache
-def speed_phase_motion(staying: frozenset[str], params: GearboxParameters = DEFAULT_GEARBOX) -> SpeedPhaseMotion:
-    """:class:`SpeedPhaseMotion` with ``staying`` locked, numbers of ``params`` (cached).
+def speed_phase_motion(staying: frozenset[str], params: GearboxLike = None) -> SpeedPhaseMotion:
+    """:class:`SpeedPhaseMotion` of gearbox ``params`` with ``staying`` locked (cached per gearbox).
 
     Raises
     ------
     ShiftPlanError
         When locking ``staying`` does not leave two degrees of freedom.
     """
-    jac, mass = _symbolic_motion(frozenset(staying))
-    sub = params.substitutions()
+    return _speed_phase_motion(frozenset(staying), as_gearbox(params))
+
+
+@cache
+def _speed_phase_motion(staying: frozenset[str], gb: Gearbox) -> SpeedPhaseMotion:
+    jac, mass = _motion_jacobians(staying, gb)
 
     def num(mat) -> np.ndarray:
-        return np.array(mat.subs(sub), dtype=float)
+        return np.array(mat, dtype=float)
 
     b = num(jac["w_out"]).ravel()
     a = num(jac["w_in"]).ravel()
@@ -309,17 +314,18 @@ class ShiftSchedule:
     upshift, downshift
         One :class:`ShiftLine` per gear pair.
     gears
-        The gears in order, lowest first (default the seven forward gears).
+        The gears in order, lowest first (default the default gearbox's forward gears).
     """
 
     upshift: tuple[ShiftLine, ...]
     downshift: tuple[ShiftLine, ...]
-    gears: tuple[str, ...] = FORWARD_GEARS
+    gears: tuple[str, ...] | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "upshift", tuple(self.upshift))
         object.__setattr__(self, "downshift", tuple(self.downshift))
-        object.__setattr__(self, "gears", tuple(str(g) for g in self.gears))
+        gears = as_gearbox(None).forward_gears if self.gears is None else self.gears
+        object.__setattr__(self, "gears", tuple(str(g) for g in gears))
         n = len(self.gears) - 1
         if n < 1 or len(set(self.gears)) != len(self.gears):
             raise ScheduleError(f"a schedule needs at least two distinct gears, found {self.gears}")
@@ -403,7 +409,7 @@ class ShiftSchedule:
         downshift_rpm: Sequence[float] = (1000.0, 1150.0, 1450.0, 2000.0, 3000.0),
         min_rpm_after_upshift: float = 1200.0,
         min_hysteresis: float = 0.15,
-        gears: Sequence[str] = FORWARD_GEARS,
+        gears: Sequence[str] | None = None,
     ) -> ShiftSchedule:
         """Lines from engine (input-shaft) speed tables and the gear ratios.
 
@@ -431,8 +437,10 @@ class ShiftSchedule:
             :math:`n_{min}` [rpm].
         min_hysteresis
             :math:`h` [-], in (0, 1).
+        gears
+            The gears in order, lowest first (default: the keys of ``ratios``).
         """
-        gears = tuple(str(g) for g in gears)
+        gears = tuple(str(g) for g in (ratios if gears is None else gears))
         missing = [g for g in gears if g not in ratios]
         if missing:
             raise ScheduleError(f"no ratio for gear(s) {missing}")
@@ -460,9 +468,8 @@ class ShiftSchedule:
         return cls(tuple(ups), tuple(downs), gears)
 
 
-@cache
-def default_schedule(params: GearboxParameters = DEFAULT_GEARBOX) -> ShiftSchedule:
-    """The default schedule of a mid-size car, from the derived ratios of ``params`` (cached).
+def default_schedule(params: GearboxLike = None) -> ShiftSchedule:
+    """The default schedule of a mid-size car, from the derived ratios of gearbox ``params`` (cached).
 
     :meth:`ShiftSchedule.from_engine_speeds` with its defaults: upshift at 1500 rpm engine
     speed at zero pedal rising to 5500 rpm at full pedal (below the 6000 rpm end of the
@@ -472,9 +479,14 @@ def default_schedule(params: GearboxParameters = DEFAULT_GEARBOX) -> ShiftSchedu
     0.32 m) the zero-pedal upshifts come at about 18, 26, 38, 48, 57 and 66 km/h, the
     full-pedal 1-2, 2-3 and 3-4 upshifts at about 44, 82 and 121 km/h.
 
-    The first call derives all seven gears (a few seconds).
+    The first call per gearbox derives its forward gears (a few seconds).
     """
-    return ShiftSchedule.from_engine_speeds({g: gear_data(g, params).ratio for g in FORWARD_GEARS})
+    return _default_schedule(as_gearbox(params))
+
+
+@cache
+def _default_schedule(gb: Gearbox) -> ShiftSchedule:
+    return ShiftSchedule.from_engine_speeds({g: gear_data(g, gb).ratio for g in gb.forward_gears})
 
 
 def select_gear(current: str | int, pedal: float, speed: float, schedule: ShiftSchedule | None = None) -> str:
@@ -535,6 +547,11 @@ class ShiftPlan:
         :math:`g_{on} = \\partial\\omega_{on}/\\partial\\omega_{in}` with the output held [-],
         signed (the element's slip sign convention): with the staying element locked,
         :math:`\\omega_{on} = g_{on}\\,(\\omega_{in} - i_{new}\\,\\omega_{out})`.
+    gearbox
+        Name of the gearbox the plan was derived for.
+    capacities
+        Engaged element (staying, offgoing, oncoming) -> its pack's dynamic capacity at full
+        pressure [N m].
     """
 
     from_gear: str
@@ -559,6 +576,8 @@ class ShiftPlan:
     input_speed_per_slip: float
     output_acceleration: float = 0.0
     oncoming_slip_gain: float = 1.0
+    gearbox: str = "seven-speed"
+    capacities: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 
     @property
     def is_upshift(self) -> bool:
@@ -617,7 +636,7 @@ def plan_shift(
     input_torque: float,
     output_speed: float,
     *,
-    params: GearboxParameters = DEFAULT_GEARBOX,
+    params: GearboxLike = None,
     external_input_inertia: float = 0.0,
     output_acceleration: float = 0.0,
 ) -> ShiftPlan:
@@ -633,7 +652,7 @@ def plan_shift(
     output_speed
         Output-shaft speed [rad/s].
     params
-        Gearbox parameters substituted into the derived gears.
+        The gearbox (default the thesis' 7-speed), its name or file, or the thesis' parameters.
     external_input_inertia
         Inertia rigidly on the input shaft outside the gearbox [kg m^2].
     output_acceleration
@@ -647,9 +666,11 @@ def plan_shift(
         single swap of one element (e.g. 1 -> 5), or a non-finite operating point.
     """
     a, b = str(from_gear), str(to_gear)
+    gb = as_gearbox(params)
     for g in (a, b):
-        if g not in FORWARD_GEARS:
-            raise ShiftPlanError(f"gear {g!r} is not a forward gear; forward gears are {list(FORWARD_GEARS)}")
+        if g not in gb.forward_gears:
+            raise ShiftPlanError(f"gear {g!r} is not a forward gear of {gb.name}; forward gears are "
+                                 f"{list(gb.forward_gears)}")
     if a == b:
         raise ShiftPlanError(f"a shift needs two different gears, found {a} -> {b}")
     if not _finite(input_torque):
@@ -661,11 +682,11 @@ def plan_shift(
     if not _finite(output_acceleration):
         raise ShiftPlanError(f"output_acceleration must be a finite number [rad/s^2], found {output_acceleration!r}")
     try:
-        off, on, stay = shift_elements_of_shift(a, b)
+        off, on, stay = shift_elements_of_shift(a, b, gb)
     except ValueError as exc:
         raise ShiftPlanError(f"the shift table cannot shift {a} -> {b} in one step: {exc}") from None
-    old, new = gear_data(a, params), gear_data(b, params)
-    motion = speed_phase_motion(frozenset(stay), params)
+    old, new = gear_data(a, gb), gear_data(b, gb)
+    motion = speed_phase_motion(frozenset(stay), gb)
     stype = classify_shift(new.ratio < old.ratio, float(input_torque))
     return ShiftPlan(
         from_gear=a,
@@ -690,6 +711,8 @@ def plan_shift(
         input_speed_per_slip=1.0 / abs(motion.slip_gains[on]),
         output_acceleration=float(output_acceleration),
         oncoming_slip_gain=motion.slip_gains[on],
+        gearbox=gb.name,
+        capacities=MappingProxyType({e: gb.pack(e).max_dynamic_torque for e in (*stay, off, on)}),
     )
 
 
@@ -702,13 +725,17 @@ class ShiftCase:
     shift_type: ShiftType
 
 
-def single_step_pairs(gears: Sequence[str] = FORWARD_GEARS) -> tuple[tuple[str, str], ...]:
-    """Every shift between neighbouring gears: ``(1, 2), ..., (6, 7), (2, 1), ..., (7, 6)``."""
+def single_step_pairs(gears: Sequence[str] | None = None) -> tuple[tuple[str, str], ...]:
+    """Every shift between neighbouring gears: ``(1, 2), ..., (6, 7), (2, 1), ..., (7, 6)``.
+
+    ``gears`` default: the default gearbox's forward gears.
+    """
+    gears = as_gearbox(None).forward_gears if gears is None else tuple(gears)
     ups = tuple(itertools.pairwise(gears))
     return ups + tuple((b, a) for a, b in ups)
 
 
-def all_single_step_shifts(gears: Sequence[str] = FORWARD_GEARS) -> tuple[ShiftCase, ...]:
+def all_single_step_shifts(gears: Sequence[str] | None = None) -> tuple[ShiftCase, ...]:
     """Every single-step shift of the forward gears in every type it can occur in.
 
     An upshift occurs power-on (accelerating, POUS) and power-off (lifting the pedal,
@@ -716,6 +743,7 @@ def all_single_step_shifts(gears: Sequence[str] = FORWARD_GEARS) -> tuple[ShiftC
     12 shifts, 24 cases.  Upshift/downshift is decided on the shift-table order, which is
     the ratio order (checked in the tests against the derived ratios).
     """
+    gears = as_gearbox(None).forward_gears if gears is None else tuple(gears)
     out = []
     for a, b in single_step_pairs(gears):
         up = gears.index(b) > gears.index(a)

@@ -1,4 +1,4 @@
-"""Modes of the 7-speed gearbox: which shift elements are locked, and what that makes of it.
+"""Modes of a gearbox: which shift elements are locked, and what that makes of it.
 
 A mode is a set of locked shift elements.  Deriving it re-runs causality: each lock is a
 zero-flow source, which moves inertias into derivative causality.  The result is
@@ -18,15 +18,15 @@ classified, never returned as nonsense:
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
-from functools import cache
+from dataclasses import dataclass, field
+from functools import cache, lru_cache
 
 import sympy as sp
 
-from bondgraph import AlgebraicLoopError, BondGraph, CausalityError, Model
+from bondgraph import AlgebraicLoopError, CausalityError, Model
 
-from .seven_speed import SHIFT_ELEMENTS, seven_speed
-from .shift_elements import LOCKED, SLIPPING
+from .gearbox import Gearbox
+from .kinematics import FREE, GEAR, INPUT_LOCKED, OUTPUT_LOCKED, OVER_CONSTRAINED
 
 __all__ = [
     "FREE",
@@ -42,42 +42,42 @@ __all__ = [
     "slip_speed_outputs",
 ]
 
-GEAR = "gear"
-FREE = "free"
-INPUT_LOCKED = "input locked"
-OUTPUT_LOCKED = "output locked"
-OVER_CONSTRAINED = "over-constrained"
-
 
 @cache
-def default_gearbox() -> BondGraph:
-    """The symbolic 7-speed gearbox (``h1, h2, h3`` and inertias as symbols), built once."""
-    return seven_speed()
+def default_gearbox() -> Gearbox:
+    """The symbolic thesis' 7-speed (``h1, h2, h3`` and inertias as symbols), the default of every analysis."""
+    from .seven_speed import seven_speed_gearbox
+
+    return seven_speed_gearbox(None)
 
 
-def mode_for(locked: Iterable[str]) -> dict[str, str]:
+def _gearbox(gearbox: Gearbox | None) -> Gearbox:
+    return default_gearbox() if gearbox is None else gearbox
+
+
+def mode_for(locked: Iterable[str], gearbox: Gearbox | None = None) -> dict[str, str]:
     """The mode dictionary locking ``locked`` and letting every other shift element slip.
 
     Raises
     ------
-    ValueError
-        For a name that is not a shift element.
+    GearboxError
+        (a ``ValueError``) for a name that is not a shift element of ``gearbox``.
     """
-    locked = set(locked)
-    unknown = sorted(locked - set(SHIFT_ELEMENTS))
-    if unknown:
-        raise ValueError(f"unknown shift element(s) {unknown}; the shift elements are {list(SHIFT_ELEMENTS)}")
-    return {n: (LOCKED if n in locked else SLIPPING) for n in SHIFT_ELEMENTS}
+    return _gearbox(gearbox).mode(locked)
 
 
-def slip_speed_names() -> tuple[str, ...]:
-    """Names of the rows of the slip-speed map ``U`` (thesis order)."""
-    return (*(f"w_{n}" for n in SHIFT_ELEMENTS), "w_out", "w_in")
+def slip_speed_names(gearbox: Gearbox | None = None) -> tuple[str, ...]:
+    """Names of the rows of the slip-speed map ``U``: ``w_<element>`` in order, ``w_out``, ``w_in``."""
+    return (*(f"w_{n}" for n in _gearbox(gearbox).element_names), "w_out", "w_in")
 
 
-def slip_speed_outputs(model: Model) -> list[sp.Expr]:
-    """``[w_Cl1, ..., w_Br2, w_out, w_in]`` as expressions of the model's states [rad/s]."""
-    out = [model.flow(n) for n in SHIFT_ELEMENTS]
+def slip_speed_outputs(model: Model, gearbox: Gearbox | None = None) -> list[sp.Expr]:
+    """``[w_<element> ..., w_out, w_in]`` as expressions of the model's states [rad/s].
+
+    ``model`` is a derivation of ``gearbox.bond_graph()`` (:meth:`Gearbox.derive`).
+    """
+    gb = _gearbox(gearbox)
+    out = [model.flow(n) for n in gb.element_names]
     out.append(model.flow("T_out"))
     out.append(-model.flow("T_in"))
     return out
@@ -97,30 +97,36 @@ class ModeAnalysis:
         The derived model (``None`` when over-constrained).
     reason
         One sentence explaining the classification.
+    gearbox
+        The gearbox analysed.
     """
 
     locked: frozenset[str]
     kind: str
     model: Model | None
     reason: str
+    gearbox: Gearbox = field(default_factory=default_gearbox)
 
     @property
     def dof(self) -> int:
         """Degrees of freedom (states) left; 0 when over-constrained."""
         return self.model.n_states if self.model is not None else 0
 
+    def _slips(self) -> list[sp.Expr]:
+        return slip_speed_outputs(self.model, self.gearbox)
+
     @property
     def ratio(self) -> sp.Expr:
-        """Overall ratio ``w_in / w_out`` of a gear (symbolic in ``h1, h2, h3``)."""
+        """Overall ratio ``w_in / w_out`` of a gear (in the gearbox's ratio symbols or values)."""
         self._require_gear("ratio")
-        w_in, w_out = slip_speed_outputs(self.model)[-1], slip_speed_outputs(self.model)[-2]
-        return sp.simplify(w_in / w_out)
+        slips = self._slips()
+        return sp.simplify(slips[-1] / slips[-2])
 
     @property
     def reflected_inertia(self) -> sp.Expr:
         """Inertia of the whole gearbox reflected to the input shaft [kg m^2] (1-DOF modes)."""
         self._require_gear("reflected_inertia")
-        w_in = slip_speed_outputs(self.model)[-1]
+        w_in = self._slips()[-1]
         x = self.model.states[0]
         scale = sp.diff(w_in, x)  # w_in = scale * x
         return sp.simplify(self.model.mass_matrix[0, 0] / scale**2)
@@ -138,7 +144,7 @@ class ModeAnalysis:
         sub[sp.Symbol("tau_in")] = 1
         sub[sp.Symbol("tau_out")] = self.ratio
         out = {}
-        for n in SHIFT_ELEMENTS:
+        for n in self.gearbox.element_names:
             if n in self.locked:
                 b = m.graph.bonds_of(n)[0]
                 out[n] = sp.simplify(m.implicit_outputs[("e", b.name)].xreplace(sub))
@@ -152,28 +158,37 @@ class ModeAnalysis:
             )
 
 
-def analyse_mode(locked: Iterable[str], graph: BondGraph | None = None) -> ModeAnalysis:
-    """Derive and classify the mode that locks ``locked`` (see the module docstring)."""
-    graph = graph or default_gearbox()
-    locked = frozenset(locked)
-    mode = mode_for(locked)
+def analyse_mode(locked: Iterable[str], gearbox: Gearbox | None = None) -> ModeAnalysis:
+    """Derive and classify the mode of ``gearbox`` that locks ``locked`` (see the module docstring).
+
+    The gearbox is derived as it is given: its ratio and inertia values where it has them,
+    their symbols elsewhere (default: the symbolic thesis' 7-speed).  Cached per gearbox
+    value and lock set.
+    """
+    return _analyse(_gearbox(gearbox), frozenset(locked))
+
+
+@lru_cache(maxsize=512)
+def _analyse(gb: Gearbox, locked: frozenset[str]) -> ModeAnalysis:
+    mode = gb.mode(locked)
     try:
-        model = graph.derive(mode)
+        model = gb.bond_graph().derive(mode)
     except CausalityError as exc:
-        return ModeAnalysis(locked, OVER_CONSTRAINED, None, f"the locks contradict each other: {exc.one_line()}")
+        return ModeAnalysis(locked, OVER_CONSTRAINED, None, f"the locks contradict each other: {exc.one_line()}", gb)
     except AlgebraicLoopError as exc:
         return ModeAnalysis(
             locked, OVER_CONSTRAINED, None,
-            f"the locks are redundant, so their reaction torques are statically indeterminate: {exc}",
+            f"the locks are redundant, so their reaction torques are statically indeterminate: {exc}", gb,
         )
-    slips = slip_speed_outputs(model)
+    slips = slip_speed_outputs(model, gb)
     w_out, w_in = sp.simplify(slips[-2]), sp.simplify(slips[-1])
     if w_in == 0 and w_out == 0:
-        return ModeAnalysis(locked, INPUT_LOCKED, model, "input and output are both held at standstill")
+        return ModeAnalysis(locked, INPUT_LOCKED, model, "input and output are both held at standstill", gb)
     if w_in == 0:
-        return ModeAnalysis(locked, INPUT_LOCKED, model, "the locks hold the input shaft (R3) at standstill")
+        return ModeAnalysis(locked, INPUT_LOCKED, model, f"the locks hold the input shaft ({gb.input}) at standstill",
+                            gb)
     if w_out == 0:
-        return ModeAnalysis(locked, OUTPUT_LOCKED, model, "the locks hold the output (R2) at standstill")
+        return ModeAnalysis(locked, OUTPUT_LOCKED, model, f"the locks hold the output ({gb.output}) at standstill", gb)
     if model.n_states == 1:
-        return ModeAnalysis(locked, GEAR, model, "one degree of freedom, input and output turning")
-    return ModeAnalysis(locked, FREE, model, f"{model.n_states} degrees of freedom remain")
+        return ModeAnalysis(locked, GEAR, model, "one degree of freedom, input and output turning", gb)
+    return ModeAnalysis(locked, FREE, model, f"{model.n_states} degrees of freedom remain", gb)

@@ -24,7 +24,7 @@ from bondgraph.expressions import as_expression
 
 from .kinematics import add_willis_relation
 
-__all__ = ["member_inertia", "member_speed", "ravigneaux", "simple_planetary"]
+__all__ = ["double_pinion_planetary", "member_inertia", "member_speed", "ravigneaux", "simple_planetary"]
 
 
 def member_inertia(member: str) -> sp.Symbol:
@@ -85,6 +85,35 @@ def simple_planetary(
     _members(b, names, inertias)
     add_willis_relation(b, f"mesh_{names['carrier']}", names["carrier"], names["sun"], 1 / (1 + h),
                         names["ring"], h / (1 + h))
+    return b.build()
+
+
+def double_pinion_planetary(
+    h: object = "h",
+    *,
+    name: str = "double-pinion",
+    members: Mapping[str, str] | None = None,
+    inertias: Mapping[str, object] | bool = True,
+) -> BondGraph:
+    """A double-pinion (plus) planetary set with ports ``sun``, ``ring`` and ``carrier``.
+
+    Two meshing planets between sun and ring reverse the sign of the Willis relation:
+    :math:`\\omega_s - \\omega_c = +h\\,(\\omega_r - \\omega_c)`, so the ring turns at
+    :math:`\\omega_r = \\omega_s/h + (1 - 1/h)\\,\\omega_c` (:math:`h = z_r/z_s > 1`).
+
+    Parameters
+    ----------
+    h
+        Ratio :math:`h = z_r/z_s` [-].
+    members, inertias
+        As for :func:`simple_planetary`.
+    """
+    h = as_expression(h, context="ratio h of the double-pinion planetary set")
+    names = dict(members or {"sun": "S", "ring": "R", "carrier": "C"})
+    _require_ports(names, ("sun", "ring", "carrier"), "double-pinion planetary set")
+    b = Builder(name)
+    _members(b, names, inertias)
+    add_willis_relation(b, f"mesh_{names['ring']}", names["ring"], names["sun"], 1 / h, names["carrier"], 1 - 1 / h)
     return b.build()
 
 

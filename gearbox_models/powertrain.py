@@ -1,4 +1,4 @@
-"""The powertrain as one bond graph: engine, torque converter, 7-speed gearbox, driveline, vehicle.
+"""The powertrain as one bond graph: engine, torque converter, a gearbox, driveline, vehicle.
 
 Structure (power flows left to right; ``[x]`` is the state an element contributes when it is
 in integral causality)::
@@ -99,10 +99,10 @@ from bondgraph import (
     ZeroJunction,
 )
 
-from .modes import mode_for
-from .seven_speed import seven_speed_component
+from .gearbox import Gearbox
+from .gearboxes import as_gearbox
 from .shift_elements import LOCKED, SLIPPING, shift_element
-from .shift_table import SHIFT_TABLE, shift_elements_of_shift
+from .shift_table import shift_elements_of_shift
 from .vehicle_parameters import DEFAULT_POWERTRAIN, PowertrainParameterError, PowertrainParameters, rpm
 
 __all__ = [
@@ -381,9 +381,8 @@ def powertrain(params: PowertrainParameters = DEFAULT_POWERTRAIN, *, lockup_defa
     b.bond(ENGINE_SHAFT, ENGINE)
     b.prefer_states(ENGINE)
 
-    # gearbox, numbers throughout; its input ring R3 is the turbine shaft
-    g = p.gearbox
-    ports = b.instance(seven_speed_component(g.h1, g.h2, g.h3, inertias=p.gearbox_inertias), GEARBOX)
+    # gearbox (any Gearbox value), numbers throughout; its input member is the turbine shaft
+    ports = b.instance(p.gearbox.component(), GEARBOX)
     turbine_shaft, gearbox_output = ports["input"], ports["output"]
     b.add(I(TURBINE, inertia=p.turbine_inertia, state=W_T.name))
     b.bond(turbine_shaft, TURBINE)
@@ -445,10 +444,12 @@ def _cached_powertrain(params: PowertrainParameters, lockup_default: str) -> Bon
 
 
 # --- modes -------------------------------------------------------------------------------------
-def powertrain_mode(locked: Iterable[str] = (), *, lockup: str = LOCKED) -> dict[str, str]:
+def powertrain_mode(locked: Iterable[str] = (), *, lockup: str = LOCKED,
+                    gearbox: Gearbox | None = None) -> dict[str, str]:
     """The mode locking the gearbox shift elements ``locked`` (e.g. ``{"Cl2", "Cl3"}``).
 
-    Every other shift element slips; ``lockup`` is the lock-up clutch's mode.
+    Every other shift element of ``gearbox`` (default: the default gearbox) slips; ``lockup``
+    is the lock-up clutch's mode.
 
     Raises
     ------
@@ -459,25 +460,27 @@ def powertrain_mode(locked: Iterable[str] = (), *, lockup: str = LOCKED) -> dict
     """
     if lockup not in (LOCKED, SLIPPING):
         raise ModeError(f"the lock-up clutch is {LOCKED!r} or {SLIPPING!r}, found {lockup!r}")
-    mode = {f"{GEARBOX}.{name}": m for name, m in mode_for(locked).items()}
+    mode = {f"{GEARBOX}.{name}": m for name, m in as_gearbox(gearbox).mode(locked).items()}
     mode[LOCKUP] = lockup
     return mode
 
 
-def gear_mode(gear: str, *, lockup: str = LOCKED) -> dict[str, str]:
-    """The mode of ``gear`` (``"1"`` .. ``"7"``, ``"R"``) of the shift table."""
-    if gear not in SHIFT_TABLE:
-        raise ValueError(f"unknown gear {gear!r}; gears are {list(SHIFT_TABLE)}")
-    return powertrain_mode(SHIFT_TABLE[gear], lockup=lockup)
+def gear_mode(gear: str, *, lockup: str = LOCKED, gearbox: Gearbox | None = None) -> dict[str, str]:
+    """The mode of ``gear`` of the gearbox's shift table (the thesis' ``"1"`` .. ``"7"``, ``"R"`` by default)."""
+    gb = as_gearbox(gearbox)
+    if gear not in gb.table:
+        raise ValueError(f"unknown gear {gear!r} of {gb.name}; gears are {list(gb.table)}")
+    return powertrain_mode(gb.table[gear], lockup=lockup, gearbox=gb)
 
 
-def shift_mode(from_gear: str, to_gear: str, *, lockup: str = LOCKED) -> dict[str, str]:
+def shift_mode(from_gear: str, to_gear: str, *, lockup: str = LOCKED, gearbox: Gearbox | None = None) -> dict[str, str]:
     """The torque and inertia phases of a single-swap shift: only the staying element locked.
 
     E.g. ``shift_mode("3", "4")`` locks Cl2 and lets Cl3 (offgoing) and Cl1 (oncoming) slip.
     """
-    _, _, staying = shift_elements_of_shift(from_gear, to_gear)
-    return powertrain_mode(staying, lockup=lockup)
+    gb = as_gearbox(gearbox)
+    _, _, staying = shift_elements_of_shift(from_gear, to_gear, gb)
+    return powertrain_mode(staying, lockup=lockup, gearbox=gb)
 
 
 def derive_powertrain(mode: dict[str, str] | None = None,

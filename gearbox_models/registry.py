@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from .planetary import simple_planetary
 from .report import seven_speed_report
-from .seven_speed import seven_speed
 
 
 def _planetary():
@@ -21,11 +20,20 @@ def _planetary():
 
 def _seven_speed():
     """The thesis' 7-speed gearbox (simple set + Ravigneaux, 4 clutches, 2 brakes)."""
+    from .seven_speed import seven_speed
+
     return seven_speed()
 
 
-MODELS = {"seven-speed": _seven_speed, "planetary": _planetary}
+def _zf_8hp70():
+    """The ZF 8HP70 8-speed gearbox (4 simple sets, 3 clutches, 2 brakes), symbolic ratios and inertias."""
+    from .zf_8hp70 import zf_8hp70
+
+    return zf_8hp70(symbolic=True).bond_graph()
+
+
+MODELS = {"seven-speed": _seven_speed, "zf-8hp70": _zf_8hp70, "planetary": _planetary}
 """Name -> factory of a bond graph."""
 
 REPORTS = {"seven-speed": seven_speed_report}
-"""Name -> a report function ``(latex, as_json) -> str`` replacing the generic one."""
+"""Name -> a report function ``(latex, as_json) -> str`` replacing the generic gearbox report."""

@@ -1,89 +1,145 @@
-"""The derivation report of the 7-speed gearbox: A, B, U, causality and the ratio table."""
+"""The derivation report of a gearbox: A, B, U, causality and the gear table.
+
+For any :class:`~gearbox_models.gearbox.Gearbox`: the mode asked for (default every element
+slipping) is derived with the ratios and inertias as symbols, giving ``A dx/dt = B tau`` and
+the slip-speed map ``U`` (rows: :func:`~gearbox_models.modes.slip_speed_names`); the gear
+table is derived with the gearbox's numbers.  The thesis' 7-speed adds its ratio
+expressions and the ratios quoted by the thesis.
+"""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping
 
 import sympy as sp
 
-from .modes import default_gearbox, slip_speed_names, slip_speed_outputs
+from .gearbox import Gearbox
+from .modes import analyse_mode, slip_speed_names, slip_speed_outputs
 from .parameters import DEFAULT_GEARBOX, GearboxParameters
 from .quoted import QUOTED_RATIOS
-from .shift_table import GEARS, SHIFT_TABLE, analyse_gear
+from .shift_table import analyse_gear
 
-__all__ = ["seven_speed_report", "seven_speed_summary"]
-
-
-def _model_and_slip_map():
-    """The all-slipping model and its slip-speed map ``U`` (rows: :func:`slip_speed_names`)."""
-    model = default_gearbox().derive()
-    return model, sp.Matrix(slip_speed_outputs(model)).jacobian(model.states)
+__all__ = ["gearbox_report", "gearbox_summary", "seven_speed_report", "seven_speed_summary"]
 
 
-def seven_speed_summary(params: GearboxParameters = DEFAULT_GEARBOX, _derived=None) -> dict:
-    """Everything the report shows, JSON-ready (expressions as text)."""
-    model, U = _derived or _model_and_slip_map()
-    sub = params.substitutions()
-    gears = []
-    for g in GEARS:
-        a = analyse_gear(g)
-        ratio = float(a.ratio.subs(sub))
-        quoted = QUOTED_RATIOS.get(g)
-        gears.append({
+def _model_and_slip_map(gearbox: Gearbox, locked: Iterable[str]):
+    """The mode's symbolic model and its slip-speed map ``U``."""
+    symbolic = gearbox.symbolic()
+    model = symbolic.derive(symbolic.mode(locked))
+    return model, sp.Matrix(slip_speed_outputs(model, symbolic)).jacobian(model.states)
+
+
+def _gear_rows(gearbox: Gearbox, sub: Mapping, expressions: bool, quoted: Mapping[str, float]) -> list[dict]:
+    rows = []
+    for g, engaged in gearbox.table.items():
+        a = analyse_gear(g, gearbox)
+        ratio = float(sp.sympify(a.ratio).xreplace(sub))
+        q = quoted.get(g)
+        row = {
             "gear": g,
-            "locked": sorted(SHIFT_TABLE[g]),
-            "ratio_expression": sp.sstr(a.ratio),
+            "locked": sorted(engaged),
             "ratio": ratio,
-            "quoted_ratio": quoted,
-            "residual_pct": None if quoted is None else 100 * (ratio / quoted - 1),
-            "reflected_inertia_kgm2": float(a.reflected_inertia.subs(sub)),
-            "static_torque_per_input": {k: float(v.subs(sub)) for k, v in a.static_torques.items()},
-        })
+            "reflected_inertia_kgm2": float(sp.sympify(a.reflected_inertia).xreplace(sub)),
+            "static_torque_per_input": {k: float(sp.sympify(v).xreplace(sub)) for k, v in a.static_torques.items()},
+        }
+        if expressions:
+            row["ratio_expression"] = sp.sstr(a.ratio)
+        if quoted:
+            row["quoted_ratio"] = q
+            row["residual_pct"] = None if q is None else 100 * (ratio / q - 1)
+        rows.append(row)
+    return rows
+
+
+def gearbox_summary(gearbox: Gearbox, locked: Iterable[str] = (), *, _derived=None,
+                    quoted: Mapping[str, float] | None = None, symbolic_gears: bool = False) -> dict:
+    """Everything the report shows, JSON-ready (expressions as text).
+
+    The gear rows are derived from ``gearbox`` as given, or (``symbolic_gears``, and always
+    when it lacks numbers) from its symbolic form with its numbers substituted, which adds
+    the ratio expressions.
+    """
+    locked = tuple(sorted(locked))
+    model, U = _derived or _model_and_slip_map(gearbox, locked)
+    sub = gearbox.substitutions()
+    symbolic = symbolic_gears or not gearbox.is_numeric
     return {
+        "gearbox": gearbox.name,
         "model": model.name,
+        "locked": list(locked),
+        "kind": analyse_mode(locked, gearbox).kind if locked else "all slipping",
         "states": [str(x) for x in model.states],
         "inputs": [str(u) for u in model.inputs],
-        "causality": {n: c for n, c in model.causal_graph.storage_causality.items()},
+        "causality": dict(model.causal_graph.storage_causality.items()),
         "A": _rows(model.mass_matrix),
         "B": _rows(model.input_matrix),
         "U": _rows(U),
-        "U_rows": list(slip_speed_names()),
-        "parameters": {str(k): v for k, v in sub.items()},
-        "gears": gears,
+        "U_rows": list(slip_speed_names(gearbox)),
+        "parameters": {str(k): float(v) for k, v in sub.items() if sp.sympify(v).is_number},
+        "gears": _gear_rows(gearbox.symbolic() if symbolic else gearbox, sub, symbolic, quoted or {}),
     }
+
+
+def seven_speed_summary(params: GearboxParameters = DEFAULT_GEARBOX, _derived=None) -> dict:
+    """The thesis' gearbox: ratio expressions from the symbolic gearbox, numbers from ``params``, quoted ratios."""
+    from .seven_speed import seven_speed_gearbox
+
+    return gearbox_summary(seven_speed_gearbox(params), _derived=_derived, quoted=QUOTED_RATIOS, symbolic_gears=True)
 
 
 def _rows(m: sp.Matrix) -> list[list[str]]:
     return [[sp.sstr(e) for e in row] for row in m.tolist()]
 
 
-def seven_speed_report(*, latex: bool = False, as_json: bool = False,
-                       params: GearboxParameters = DEFAULT_GEARBOX) -> str:
+def gearbox_report(gearbox: Gearbox, locked: Iterable[str] = (), *, latex: bool = False, as_json: bool = False,
+                   summary: dict | None = None) -> str:
     """The report as plain text, LaTeX (matrices) or JSON."""
-    model, U = derived = _model_and_slip_map()
-    s = seven_speed_summary(params, derived)
+    derived = _model_and_slip_map(gearbox, locked)
+    s = summary or gearbox_summary(gearbox, locked, _derived=derived)
     if as_json:
         return json.dumps(s, indent=2)
-    lines = [f"7-speed gearbox (thesis), all six shift elements slipping: A dx/dt = B tau, x = {s['states']}"]
-    lines.append(f"tau = {s['inputs']}")
-    lines.append("causality of the inertias:")
+    model, U = derived
+    where = "every shift element slipping" if not s["locked"] else f"{'+'.join(s['locked'])} locked ({s['kind']})"
+    lines = [f"gearbox {s['gearbox']}, {where}: A dx/dt = B tau, x = {s['states']}", f"tau = {s['inputs']}",
+             "causality of the inertias:"]
     lines += [f"  {n:16s} {c}" for n, c in s["causality"].items()]
     if latex:
         lines += [f"A = {sp.latex(model.mass_matrix)}", f"B = {sp.latex(model.input_matrix)}", f"U = {sp.latex(U)}"]
     else:
-        for name, rows in (("A", s["A"]), ("B", s["B"]), ("U", s["U"])):
+        for name in ("A", "B", "U"):
             lines.append(f"{name} =")
-            lines += ["  [" + ", ".join(r) + "]" for r in rows]
+            lines += ["  [" + ", ".join(r) + "]" for r in s[name]]
         lines.append(f"  (rows of U: {', '.join(s['U_rows'])})")
-    h = params
-    lines.append(f"gear ratios at h1 = {h.h1}, h2 = {h.h2}, h3 = {h.h3} (derived vs quoted in the thesis):")
-    lines.append("  gear  locked       ratio expression                         derived  quoted  residual")
-    for g in s["gears"]:
-        res = "" if g["residual_pct"] is None else f"{g['residual_pct']:+7.2f} %"
-        quoted = "" if g["quoted_ratio"] is None else f"{g['quoted_ratio']:6.2f}"
-        lines.append(
-            f"  {g['gear']:>4}  {'+'.join(g['locked']):11s}  {g['ratio_expression']:40s} "
-            f"{g['ratio']:7.3f}  {quoted:>6}  {res}"
-        )
-    lines.append("  (6th and R cannot meet the quoted values together with the others: the kinematics force them)")
+    lines += _gear_table(s)
     return "\n".join(lines)
+
+
+def _gear_table(s: dict) -> list[str]:
+    rows = s["gears"]
+    quoted = any("quoted_ratio" in r for r in rows)
+    lines = ["gear ratios" + (" (derived vs quoted)" if quoted else " (derived)") + ":",
+             "  gear  engaged        derived  reflected inertia [kg m^2]" + ("  quoted  residual" if quoted else "")]
+    for g in rows:
+        line = f"  {g['gear']:>4}  {'+'.join(g['locked']):13s}  {g['ratio']:7.3f}  {g['reflected_inertia_kgm2']:10.4f}"
+        if quoted:
+            q = "" if g["quoted_ratio"] is None else f"{g['quoted_ratio']:6.2f}"
+            res = "" if g["residual_pct"] is None else f"{g['residual_pct']:+7.2f} %"
+            line += f"                  {q:>6}  {res}"
+        lines.append(line)
+        if "ratio_expression" in g:
+            lines.append(f"        ratio = {g['ratio_expression']}")
+    return lines
+
+
+def seven_speed_report(*, latex: bool = False, as_json: bool = False,
+                       params: GearboxParameters = DEFAULT_GEARBOX) -> str:
+    """The thesis' gearbox report (with the quoted ratios and the ratio expressions)."""
+    from .seven_speed import seven_speed_gearbox
+
+    gb = seven_speed_gearbox(params)
+    derived = _model_and_slip_map(gb, ())
+    text = gearbox_report(gb, latex=latex, as_json=as_json, summary=seven_speed_summary(params, derived))
+    if as_json:
+        return text
+    return text + "\n  (6th and R cannot meet the quoted values together with the others: the kinematics force them)"

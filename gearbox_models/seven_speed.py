@@ -21,22 +21,28 @@ from collections.abc import Mapping
 
 import sympy as sp
 
-from bondgraph import BondGraph, Builder, ElementError, Se, Sf
+from bondgraph import BondGraph, ElementError
 
-from .planetary import ravigneaux, simple_planetary
-from .shift_elements import add_brake, add_clutch
+from .gearbox import Gearbox, brake, clutch, inertia_pairs, ravigneaux_set, simple_set, table_pairs
+from .parameters import DEFAULT_CLUTCHES, DEFAULT_GEARBOX, GearboxParameters
 
 __all__ = [
     "BRAKES",
     "CLUTCHES",
     "MEMBERS",
+    "NAME",
     "RATIO_SYMBOLS",
     "SHIFT_ELEMENTS",
+    "SHIFT_TABLE",
     "STATE_MEMBERS",
+    "inertia_element",
     "seven_speed",
     "seven_speed_component",
+    "seven_speed_gearbox",
 ]
 
+NAME = "seven-speed"
+"""The library name of the thesis' gearbox."""
 CLUTCHES = {"Cl1": ("R3", "C2"), "Cl2": ("C3", "S1"), "Cl3": ("C3", "S2"), "Cl4": ("C2", "R2")}
 """Clutch -> the two members it joins (slip speed ``w_first - w_second``)."""
 BRAKES = {"Br1": "S2", "Br2": "C2"}
@@ -49,9 +55,66 @@ STATE_MEMBERS = ("R3", "C2", "R2")
 """Members whose inertias causality is asked to try first (the thesis' states)."""
 RATIO_SYMBOLS = sp.symbols("h1 h2 h3", positive=True)
 """The symbols ``h1 = zs1/zs2``, ``h2 = zr/zs2``, ``h3 = zr3/zs3`` used by default."""
+SHIFT_TABLE: dict[str, frozenset[str]] = {
+    "1": frozenset({"Cl2", "Br2"}),
+    "2": frozenset({"Cl2", "Br1"}),
+    "3": frozenset({"Cl2", "Cl3"}),
+    "4": frozenset({"Cl1", "Cl2"}),
+    "5": frozenset({"Cl1", "Cl4"}),
+    "6": frozenset({"Cl1", "Cl3"}),
+    "7": frozenset({"Cl1", "Br1"}),
+    "R": frozenset({"Cl3", "Br2"}),
+}
+"""Gear -> locked shift elements (thesis table 2.1, checked against the kinematics)."""
 
-_PORT = {"R3": "set3.ring", "C3": "set3.carrier", "S3": "set3.sun", "S1": "rav.sun1", "S2": "rav.sun2",
-         "C2": "rav.carrier", "R2": "rav.ring"}
+_PROVENANCE = (
+    ("topology", "thesis section 2.1: simple set 3 (S3 grounded, R3 input) and a Ravigneaux set (R2 output)"),
+    ("shift table", "thesis table 2.1 (restated in the digest), checked against the kinematics"),
+    ("ratios and inertias", "gearbox_models.parameters.GearboxParameters (fit and [E] estimates there)"),
+    ("packs", "gearbox_models.parameters.DEFAULT_CLUTCHES ([E])"),
+)
+
+
+def seven_speed_gearbox(
+    params: GearboxParameters | None = DEFAULT_GEARBOX, *, h1: object = None, h2: object = None,
+    h3: object = None, inertias: Mapping[str, object] | None = None,
+) -> Gearbox:
+    """The thesis' 7-speed as a :class:`~gearbox_models.gearbox.Gearbox` value.
+
+    Parameters
+    ----------
+    params
+        Ratios and inertias (default :data:`~gearbox_models.parameters.DEFAULT_GEARBOX`);
+        ``None`` leaves them as the symbols ``h1, h2, h3`` and ``I_<member>``.
+    h1, h2, h3, inertias
+        Override single values (numbers, symbols or text); ``inertias`` maps any of
+        ``R3, C3, C2, S2, S1, R2`` to its inertia [kg m^2].
+    """
+    given = dict(inertias or {})
+    unknown = sorted(set(given) - (set(MEMBERS) - {"S3"}))
+    if unknown:
+        raise ElementError(f"no member {unknown} with an inertia; members are {[m for m in MEMBERS if m != 'S3']}")
+    values = {} if params is None else {"h1": params.h1, "h2": params.h2, "h3": params.h3}
+    values.update({k: v for k, v in (("h1", h1), ("h2", h2), ("h3", h3)) if v is not None})
+    member_inertia = {} if params is None else {m: getattr(params, f"I_{m}") for m in MEMBERS if m != "S3"}
+    member_inertia.update(given)
+    return Gearbox(
+        name=NAME,
+        sets=(
+            simple_set("set3", sun="S3", ring="R3", carrier="C3", h=values.get("h3"), symbol="h3"),
+            ravigneaux_set("rav", sun1="S1", sun2="S2", carrier="C2", ring="R2", h1=values.get("h1"),
+                           h2=values.get("h2"), symbols={"h1": "h1", "h2": "h2"}),
+        ),
+        elements=(*(clutch(n, a, c, DEFAULT_CLUTCHES[n]) for n, (a, c) in CLUTCHES.items()),
+                  *(brake(n, m, DEFAULT_CLUTCHES[n]) for n, m in BRAKES.items())),
+        input="R3",
+        output="R2",
+        grounded=("S3",),
+        inertias=inertia_pairs(member_inertia),
+        shift_table=table_pairs(SHIFT_TABLE),
+        preferred_states=STATE_MEMBERS,
+        provenance=_PROVENANCE,
+    )
 
 
 def seven_speed_component(
@@ -68,11 +131,7 @@ def seven_speed_component(
         ``R3, C3, C2, S2, S1, R2``; members not given keep the symbol ``I_<member>``.
         Member speeds are ``w_<member>``.
     """
-    b = Builder("seven-speed")
-    _assemble(b, h1, h2, h3, inertias)
-    b.expose("input", _PORT["R3"])
-    b.expose("output", _PORT["R2"])
-    return b.build()
+    return seven_speed_gearbox(None, h1=h1, h2=h2, h3=h3, inertias=inertias).component()
 
 
 def seven_speed(
@@ -84,42 +143,9 @@ def seven_speed(
     [N m] (the shift elements' torques while they slip, the load and the turbine torque).
     Modes name the shift elements directly, e.g. ``derive({"Cl2": "locked", "Br2": "locked"})``.
     """
-    b = Builder("seven-speed")
-    _assemble(b, h1, h2, h3, inertias)
-    b.add(Se("T_out", effort="tau_out", signals=("tau_out",)), Se("T_in", effort="tau_in", signals=("tau_in",)))
-    b.bond(_PORT["R2"], "T_out")
-    b.bond("T_in", _PORT["R3"])
-    return b.build()
-
-
-def _assemble(b: Builder, h1, h2, h3, inertias: Mapping[str, object] | None = None) -> None:
-    given = dict(inertias or {})
-    unknown = sorted(set(given) - (set(MEMBERS) - {"S3"}))
-    if unknown:
-        raise ElementError(f"no member {unknown} with an inertia; members are {[m for m in MEMBERS if m != 'S3']}")
-    inertia = {m: given.get(m, f"I_{m}") for m in MEMBERS if m != "S3"}
-    s1, s2, s3 = RATIO_SYMBOLS
-    h1 = s1 if h1 is None else h1
-    h2 = s2 if h2 is None else h2
-    h3 = s3 if h3 is None else h3
-    b.instance(
-        simple_planetary(h3, name="set3", members={"sun": "S3", "ring": "R3", "carrier": "C3"},
-                         inertias={"R3": inertia["R3"], "C3": inertia["C3"], "S3": None}),
-        "set3",
-    )
-    b.instance(ravigneaux(h1, h2, name="ravigneaux",
-                          members={"sun1": "S1", "sun2": "S2", "carrier": "C2", "ring": "R2"},
-                          inertias={m: inertia[m] for m in ("S1", "S2", "C2", "R2")}), "rav")
-    b.add(Sf("ground", flow=0))
-    b.bond(_PORT["S3"], "ground")
-    for name, (a, c) in CLUTCHES.items():
-        add_clutch(b, name, _PORT[a], _PORT[c])
-    for name, member in BRAKES.items():
-        add_brake(b, name, _PORT[member])
-    b.prefer_states(*(inertia_element(m) for m in STATE_MEMBERS))
+    return seven_speed_gearbox(None, h1=h1, h2=h2, h3=h3, inertias=inertias).bond_graph()
 
 
 def inertia_element(member: str) -> str:
     """Element name of a member's inertia inside the assembled gearbox (e.g. ``set3.I_R3``)."""
-    prefix = "set3" if member in ("R3", "C3", "S3") else "rav"
-    return f"{prefix}.I_{member}"
+    return seven_speed_gearbox(None).inertia_element(member)

@@ -1,7 +1,8 @@
-"""The shift table of the 7-speed gearbox (thesis section 2.1) and per-gear analysis.
+"""Per-gear analysis of a gearbox's shift table, and the elements of a shift.
 
-The table says which two shift elements are locked in each gear.  Everything else
-(ratios, reflected inertias, static element torques, which element is oncoming and
+The table (:attr:`Gearbox.table <gearbox_models.gearbox.Gearbox.table>`: the gearbox's own,
+or the synthesised proposal) says which shift elements are engaged in each gear.  Everything
+else (ratios, reflected inertias, static element torques, which element is oncoming and
 offgoing in a shift) is derived from it and from the bond graph.
 """
 
@@ -12,25 +13,14 @@ from functools import cached_property
 
 import sympy as sp
 
-from bondgraph import BondGraph
+from .gearbox import Gearbox
+from .modes import GEAR, ModeAnalysis, analyse_mode, default_gearbox
 
-from .modes import GEAR, ModeAnalysis, analyse_mode
+__all__ = ["GearAnalysis", "ShiftElementsError", "analyse_gear", "shift_elements_of_shift"]
 
-__all__ = ["FORWARD_GEARS", "GEARS", "SHIFT_TABLE", "GearAnalysis", "analyse_gear", "shift_elements_of_shift"]
 
-SHIFT_TABLE: dict[str, frozenset[str]] = {
-    "1": frozenset({"Cl2", "Br2"}),
-    "2": frozenset({"Cl2", "Br1"}),
-    "3": frozenset({"Cl2", "Cl3"}),
-    "4": frozenset({"Cl1", "Cl2"}),
-    "5": frozenset({"Cl1", "Cl4"}),
-    "6": frozenset({"Cl1", "Cl3"}),
-    "7": frozenset({"Cl1", "Br1"}),
-    "R": frozenset({"Cl3", "Br2"}),
-}
-"""Gear -> locked shift elements (thesis table 2.1, checked against the kinematics)."""
-GEARS = tuple(SHIFT_TABLE)
-FORWARD_GEARS = tuple(g for g in GEARS if g != "R")
+class ShiftElementsError(ValueError):
+    """A gear is unknown, or a shift is not a single swap of one element."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +30,7 @@ class GearAnalysis:
     Attributes
     ----------
     gear
-        Gear name (``"1"`` .. ``"7"``, ``"R"``).
+        Gear name (``"1"`` .. ``"7"``, ``"R"`` for the thesis' gearbox).
     mode
         The underlying :class:`~gearbox_models.modes.ModeAnalysis`.
     """
@@ -50,7 +40,7 @@ class GearAnalysis:
 
     @cached_property
     def ratio(self) -> sp.Expr:
-        """``w_in / w_out`` as an expression in ``h1, h2, h3`` (negative for reverse)."""
+        """``w_in / w_out`` (negative for reverse), in the gearbox's ratio symbols or values."""
         return self.mode.ratio
 
     @cached_property
@@ -64,39 +54,48 @@ class GearAnalysis:
         return self.mode.static_torques()
 
 
-def analyse_gear(gear: str, graph: BondGraph | None = None) -> GearAnalysis:
-    """Derive gear ``gear`` of the shift table.
+def _table(gearbox: Gearbox | None) -> tuple[Gearbox, dict[str, frozenset[str]]]:
+    gb = default_gearbox() if gearbox is None else gearbox
+    return gb, gb.table
+
+
+def analyse_gear(gear: str, gearbox: Gearbox | None = None) -> GearAnalysis:
+    """Derive gear ``gear`` of ``gearbox``'s shift table (default: the symbolic thesis' 7-speed).
 
     Raises
     ------
+    ShiftElementsError
+        For a gear that is not in the table.
     ValueError
-        For a gear that is not in the table, or (a modelling error) one that does not derive
-        to a gear.
+        (a modelling error) for a row that does not derive to a gear.
     """
-    if gear not in SHIFT_TABLE:
-        raise ValueError(f"unknown gear {gear!r}; gears are {list(GEARS)}")
-    mode = analyse_mode(SHIFT_TABLE[gear], graph)
+    gb, table = _table(gearbox)
+    if gear not in table:
+        raise ShiftElementsError(f"unknown gear {gear!r} of {gb.name}; gears are {list(table)}")
+    mode = analyse_mode(table[gear], gb)
     if mode.kind != GEAR:
-        raise ValueError(f"gear {gear} ({sorted(mode.locked)} locked) is {mode.kind}: {mode.reason}")
+        raise ValueError(f"gear {gear} of {gb.name} ({sorted(mode.locked)} locked) is {mode.kind}: {mode.reason}")
     return GearAnalysis(gear, mode)
 
 
-def shift_elements_of_shift(from_gear: str, to_gear: str) -> tuple[str, str, frozenset[str]]:
-    """``(offgoing, oncoming, staying)`` for a single-swap shift between two gears.
+def shift_elements_of_shift(from_gear: str, to_gear: str,
+                            gearbox: Gearbox | None = None) -> tuple[str, str, frozenset[str]]:
+    """``(offgoing, oncoming, staying)`` for a single-swap shift between two gears of ``gearbox``.
 
     Raises
     ------
-    ValueError
+    ShiftElementsError
         When the shift is not a single swap of one element (e.g. 1 -> 5), or a gear is unknown.
     """
+    gb, table = _table(gearbox)
     for g in (from_gear, to_gear):
-        if g not in SHIFT_TABLE:
-            raise ValueError(f"unknown gear {g!r}; gears are {list(GEARS)}")
-    a, b = SHIFT_TABLE[from_gear], SHIFT_TABLE[to_gear]
+        if g not in table:
+            raise ShiftElementsError(f"unknown gear {g!r} of {gb.name}; gears are {list(table)}")
+    a, b = table[from_gear], table[to_gear]
     off, on = a - b, b - a
     if len(off) != 1 or len(on) != 1:
-        raise ValueError(
-            f"the shift {from_gear} -> {to_gear} swaps {sorted(off)} for {sorted(on)}; only shifts that release one "
-            "element and apply one are single-step shifts"
+        raise ShiftElementsError(
+            f"the shift {from_gear} -> {to_gear} of {gb.name} swaps {sorted(off)} for {sorted(on)}; only shifts that "
+            "release one element and apply one are single-step shifts"
         )
     return next(iter(off)), next(iter(on)), a & b

@@ -33,7 +33,9 @@ import itertools
 import math
 from dataclasses import dataclass, field
 
-from .parameters import DEFAULT_GEARBOX, GearboxParameters
+from .gearbox import Gearbox
+from .gearboxes import as_gearbox
+from .parameters import GearboxParameters
 
 __all__ = [
     "DEFAULT_POWERTRAIN",
@@ -148,7 +150,7 @@ class PowertrainParameters:
     converter_tr_speed_ratios: tuple[float, ...] = (0.0, 0.25, 0.50, 0.75, 1.00)  # [S] Chrono generic
     converter_torque_ratios: tuple[float, ...] = (2.00, 1.80, 1.50, 1.15, 1.00)  # [S]
     speed_ratio_guard: float = 1.0  # [D] rad/s, far below idle (~84 rad/s)
-    gearbox: GearboxParameters = field(default_factory=lambda: DEFAULT_GEARBOX)  # see parameters.py
+    gearbox: Gearbox = field(default_factory=lambda: as_gearbox(None))  # a Gearbox (GearboxParameters: the 7-speed)
     final_drive_ratio: float = 3.2  # [E] typical for a 7-speed in a mid-size car
     halfshaft_stiffness: float = 10.0e3  # [E] both shafts at the wheels -> shuffle 5-7 Hz
     halfshaft_damping: float = 60.0  # [E] light structural damping (damping ratio ~0.1)
@@ -167,6 +169,8 @@ class PowertrainParameters:
 
     def __post_init__(self):
         problems = []
+        if isinstance(self.gearbox, GearboxParameters):  # the thesis' 7-speed with these numbers
+            object.__setattr__(self, "gearbox", as_gearbox(self.gearbox))
         for name in _POSITIVE:
             v = getattr(self, name)
             if not _is_number(v) or not v > 0:
@@ -175,8 +179,12 @@ class PowertrainParameters:
             v = getattr(self, name)
             if not _is_number(v) or v < 0:
                 problems.append(f"{name} must be a non-negative finite number, found {v!r}")
-        if not isinstance(self.gearbox, GearboxParameters):
-            problems.append(f"gearbox must be a GearboxParameters, found {type(self.gearbox).__name__}")
+        if not isinstance(self.gearbox, Gearbox):
+            problems.append(f"gearbox must be a Gearbox (or the 7-speed's GearboxParameters), found "
+                            f"{type(self.gearbox).__name__}")
+        elif not self.gearbox.is_numeric:
+            problems.append(f"gearbox {self.gearbox.name!r} has no number for {self.gearbox.missing_values()}; "
+                            "the powertrain needs every ratio and member inertia")
         problems += _curve_problems("full-load curve", self.full_load_speeds_rpm, self.full_load_torques,
                                     positive_x=True, positive_y=False)
         problems += _curve_problems("engine drag curve", self.engine_drag_speeds_rpm, self.engine_drag_torques,
@@ -209,11 +217,6 @@ class PowertrainParameters:
         """``1 / stiffness`` [rad/(N m)]."""
         return 1.0 / self.halfshaft_stiffness
 
-    @property
-    def gearbox_inertias(self) -> dict[str, float]:
-        """Member -> inertia [kg m^2] for :func:`~gearbox_models.seven_speed.seven_speed_component`."""
-        g = self.gearbox
-        return {"R3": g.I_R3, "C3": g.I_C3, "C2": g.I_C2, "S2": g.I_S2, "S1": g.I_S1, "R2": g.I_R2}
 
 
 def _is_number(v: object) -> bool:

@@ -38,7 +38,10 @@ from gearbox_models.parameters import DEFAULT_GEARBOX
 from gearbox_models.quoted import QUOTED_RATIOS
 from gearbox_models.report import seven_speed_summary
 from gearbox_models.seven_speed import SHIFT_ELEMENTS, inertia_element
-from gearbox_models.shift_table import GEARS, SHIFT_TABLE, analyse_gear
+from gearbox_models.seven_speed import SHIFT_TABLE
+from gearbox_models.shift_table import analyse_gear
+
+GEARS = tuple(SHIFT_TABLE)
 
 # %% [markdown]
 # ## 3.1 Causality: three states, three inertias in derivative causality

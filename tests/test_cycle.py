@@ -22,7 +22,7 @@ from bondshift.cycle import (
 )
 from controllers.phases import classify_shift
 from controllers.strategy import default_schedule, output_speed_from_vehicle
-from gearbox_models.shift_table import SHIFT_TABLE
+from gearbox_models.seven_speed import SHIFT_TABLE
 
 
 @pytest.fixture(scope="module")

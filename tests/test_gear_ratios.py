@@ -5,7 +5,8 @@ import sympy as sp
 
 from gearbox_models.fit import DEFAULT_FIT_GEARS, fit_ratios, fit_tooth_counts
 from gearbox_models.parameters import DEFAULT_GEARBOX, ClutchPack, GearboxParameters, effective_radius
-from gearbox_models.shift_table import SHIFT_TABLE, analyse_gear, shift_elements_of_shift
+from gearbox_models.seven_speed import SHIFT_TABLE
+from gearbox_models.shift_table import analyse_gear, shift_elements_of_shift
 
 # Quoted overall ratios of the thesis (section 2.1): expectations, never inputs of the model.
 QUOTED = {"1": 4.67, "2": 2.54, "3": 1.71, "4": 1.18, "5": 1.00, "6": 0.80, "7": 0.72, "R": -3.78}
@@ -54,15 +55,16 @@ def test_full_fit_spreads_the_error():
 
 def test_tooth_counts_can_be_assembled_and_fit():
     tc = fit_tooth_counts()
-    assert (tc.zr - tc.zs1) % 2 == 0 and (tc.zr3 - tc.zs3) % 2 == 0
-    assert (tc.zr3 - tc.zs3) // 2 >= 12
+    rav, set3 = tc.teeth["rav"], tc.teeth["set3"]
+    assert (rav["ring"] - rav["sun1"]) % 2 == 0 and (set3["ring"] - set3["sun"]) % 2 == 0
+    assert (set3["ring"] - set3["sun"]) // 2 >= 12
     assert tc.fit.max_fitted_residual < 5e-3
 
 
 def test_fit_rejects_bad_requests():
     with pytest.raises(ValueError, match="no quoted ratio for gear"):
         fit_ratios(gears=["1", "2", "9"])
-    with pytest.raises(ValueError, match="at least three gears"):
+    with pytest.raises(ValueError, match="fitting 3 ratios needs at least 3 gears"):
         fit_ratios(gears=["1", "2"])
 
 

@@ -97,7 +97,7 @@ def test_causal_mode_matches_constraint_view(reference, locked):
 
 
 def test_every_gear_of_the_table_is_one_dof():
-    from gearbox_models.shift_table import SHIFT_TABLE
+    from gearbox_models.seven_speed import SHIFT_TABLE
 
     for gear, locked in SHIFT_TABLE.items():
         a = analyse_mode(locked)

@@ -37,8 +37,8 @@ from gearbox_models.powertrain import (
     powertrain_mode,
     shift_mode,
 )
-from gearbox_models.seven_speed import seven_speed
-from gearbox_models.shift_table import SHIFT_TABLE, analyse_gear
+from gearbox_models.seven_speed import SHIFT_TABLE
+from gearbox_models.shift_table import analyse_gear
 from gearbox_models.vehicle_parameters import (
     DEFAULT_POWERTRAIN,
     PowertrainParameterError,
@@ -153,8 +153,7 @@ def test_vehicle_speed_in_third_at_the_upshift_point():
     assert _turbine_torque(model, point) == pytest.approx(P.upshift_turbine_torque)
     assert 53.0 < kmh(v) < 57.0  # about 55 km/h
     # the same speed from the ratio chain of the separately derived bare gearbox
-    g = P.gearbox
-    ratio = float(analyse_gear("3", seven_speed(g.h1, g.h2, g.h3)).ratio)
+    ratio = float(analyse_gear("3", P.gearbox).ratio)
     assert v == pytest.approx(w_t / ratio / P.final_drive_ratio * P.wheel_radius, rel=1e-9)
     # and the wheels turn with the final-drive output: no twist rate in steady state
     assert _value(model.flow(WHEELS), point) * P.wheel_radius == pytest.approx(v)

@@ -28,7 +28,9 @@ from controllers.strategy import (
     speed_phase_motion,
     vehicle_speed_from_output,
 )
-from gearbox_models.shift_table import FORWARD_GEARS, SHIFT_TABLE
+from gearbox_models.seven_speed import SHIFT_TABLE
+
+FORWARD_GEARS = tuple(g for g in SHIFT_TABLE if g != "R")
 
 # The 12 single-step shifts, (offgoing, oncoming, staying) read off the shift table by hand
 EXPECTED_ELEMENTS = {
