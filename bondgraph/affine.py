@@ -68,7 +68,7 @@ class Unknowns:
             if a.const != 0:
                 consts.append(_scale(c, a.const))
             for k, v in a.lin.items():
-                lin.setdefault(k, []).append(c * v if c != 1 else v)
+                lin.setdefault(k, []).append(_product(c, v) if c != 1 else v)
         out = {k: sp.Add(*v) for k, v in lin.items()}
         form = Affine(sp.Add(*consts), {k: v for k, v in out.items() if v != 0})
         return self.merge(form)
@@ -104,11 +104,11 @@ class Unknowns:
         definition = self.definition[d]
         lin = {k: v for k, v in form.lin.items() if k != d}
         for k, v in definition.lin.items():
-            term = c * v
+            term = _product(c, v)
             lin[k] = lin[k] + term if k in lin else term
             if lin[k] == 0:
                 del lin[k]
-        const = form.const + c * definition.const if definition.const != 0 else form.const
+        const = form.const + _product(c, definition.const) if definition.const != 0 else form.const
         return Affine(const, lin)
 
 
@@ -123,6 +123,23 @@ def _scale(c: sp.Expr, e: sp.Expr) -> sp.Expr:
     """
     if c == 1:
         return e
+    if e.is_Add:
+        return _product(c, e)
     if e.is_Mul and not getattr(c, "is_Number", True) and (len(e.args) >= _FLAT_LIMIT or any(a.is_Mul for a in e.args)):
         return sp.Mul(c, e, evaluate=False)  # already long, or already nested: keep nesting
+    return c * e
+
+
+def _product(c: sp.Expr, e: sp.Expr) -> sp.Expr:
+    """``c * e``, without distributing a number ``c`` over a sum ``e``.
+
+    sympy rewrites ``2*(x + y)`` as ``2*x + 2*y``; along a chain of transformers with numeric
+    ratios every step would redistribute the whole sum built so far (a cost quadratic in the
+    chain length).  The product is kept as it is instead (``Mul(c, e)`` unevaluated); sympy
+    does not redistribute it when it is multiplied or added later.
+    """
+    if getattr(c, "is_Number", False) and e.is_Add:
+        if c == 0:
+            return sp.S.Zero
+        return sp.Mul(c, e, evaluate=False)
     return c * e

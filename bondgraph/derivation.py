@@ -27,6 +27,7 @@ from .errors import AlgebraicLoopError, DerivationError
 from .graph import Mode
 from .local_equations import LocalEquation, LocalSystem, Var, local_equations, placeholder
 from .model import Model
+from .nesting import balance
 
 __all__ = ["derive"]
 
@@ -291,7 +292,7 @@ class _Evaluator:
 
     def _output_expression(self, key: Var) -> sp.Expr:
         form = self.unknowns.eliminate_all(self._val(key))
-        return form.const + sp.Add(*(c * k for k, c in form.lin.items()))
+        return balance(form.const) + sp.Add(*(balance(c) * k for k, c in form.lin.items()))
 
     # --- assembly -------------------------------------------------------------------------
     def model(self, mode: Mode, states: str, simplify: bool) -> Model:
@@ -305,8 +306,8 @@ class _Evaluator:
             form = self.unknowns.eliminate_all(self.unknowns.combine([(s.sign, self._val(s.integrates))]))
             mass[i, i] = s.mass
             for k, c in form.lin.items():
-                mass[i, col[k]] -= c
-            forcing[i] = form.const
+                mass[i, col[k]] -= balance(c)
+            forcing[i] = balance(form.const)
         storage_params = [el.parameter for el in self.cg.graph.elements.values() if hasattr(el, "parameter")
                           and el.kind in ("I", "C") and isinstance(el.parameter, sp.Symbol)]
         signals = [*(s.state for s in slots), *self.local.signals, *self.input_derivatives.values()]

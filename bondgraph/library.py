@@ -6,6 +6,8 @@ workloads.  Every function returns a validated :class:`~bondgraph.graph.BondGrap
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from .elements import GY, TF, C, I, OneJunction, R, Se, ZeroJunction
 from .graph import BondGraph, Builder
 
@@ -121,17 +123,39 @@ def damped_chain(n: int) -> BondGraph:
     return b.build()
 
 
-def rigid_chain(n: int) -> BondGraph:
-    """``n`` inertias rigidly coupled by transformers: one state, ``n - 1`` in derivative causality."""
+def rigid_chain(n: int, ratios: Sequence[object] | None = None, *, alternating: bool = False) -> BondGraph:
+    """``n`` inertias rigidly coupled by transformers: one state, ``n - 1`` in derivative causality.
+
+    Parameters
+    ----------
+    n
+        Number of inertias ``J0 .. J{n-1}`` (symbols ``I_Jk`` [kg m^2], states ``wk``).
+    ratios
+        The ``n - 1`` ratios of the transformers ``G1 .. G{n-1}`` (numbers, expressions or
+        text); default the symbols ``n_Gk``.
+    alternating
+        Reverse every odd transformer (power enters it from ``w{k}`` and leaves to
+        ``w{k-1}``), so that ``w{k-1} = n_Gk w{k}``; by default every transformer points
+        forward, ``w{k} = n_Gk w{k-1}``.
+
+    The reflected inertia on ``w0`` is :math:`\\sum_k I_k \\prod_{j \\le k} g_j^2` with
+    :math:`g_j = n_j` forward and :math:`1/n_j` reversed.
+    """
+    if ratios is not None and len(ratios) != n - 1:
+        raise ValueError(f"rigid_chain({n}): expected {n - 1} ratios, found {len(ratios)}")
     b = Builder(f"rigid-chain-{n}")
     b.add(Se("T"))
     for k in range(n):
         b.add(OneJunction(f"w{k}"), I(f"J{k}", state=f"w{k}"))
         b.bond(f"w{k}", f"J{k}")
         if k:
-            b.add(TF(f"G{k}"))
-            b.bond(f"w{k - 1}", f"G{k}.p1")
-            b.bond(f"G{k}.p2", f"w{k}")
+            b.add(TF(f"G{k}", ratio=None if ratios is None else ratios[k - 1]))
+            if alternating and k % 2:
+                b.bond(f"w{k}", f"G{k}.p1")
+                b.bond(f"G{k}.p2", f"w{k - 1}")
+            else:
+                b.bond(f"w{k - 1}", f"G{k}.p1")
+                b.bond(f"G{k}.p2", f"w{k}")
     b.bond("T", "w0")
     return b.build()
 

@@ -252,7 +252,7 @@ class Model:
         y = sp.Matrix(list(outputs))
         Cm = y.jacobian(self.states) if self.states else sp.zeros(len(outputs), 0)
         Dm = y.jacobian(self.inputs)
-        return sp.ImmutableMatrix(Cm.applyfunc(sp.simplify)), sp.ImmutableMatrix(Dm.applyfunc(sp.simplify))
+        return sp.ImmutableMatrix(Cm.applyfunc(_simplify_small)), sp.ImmutableMatrix(Dm.applyfunc(_simplify_small))
 
     def state_space(self, outputs: Mapping[str, sp.Expr] | None = None) -> LinearStateSpace:
         """The linear state space ``dx/dt = A x + B u``, ``y = C x + D u`` with named signals.
@@ -264,9 +264,9 @@ class Model:
 
         self._require_linear("state_space")
         outputs = dict(outputs) if outputs is not None else {str(x): x for x in self.states}
-        minv = self.mass_matrix.inv() if self.n_states else self.mass_matrix
-        A = (minv * self.forcing_state_matrix).applyfunc(sp.simplify) if self.n_states else sp.zeros(0, 0)
-        B = (minv * self.input_matrix).applyfunc(sp.simplify)
+        minv = _inverse(self.mass_matrix) if self.n_states else self.mass_matrix
+        A = (minv * self.forcing_state_matrix).applyfunc(_simplify_small) if self.n_states else sp.zeros(0, 0)
+        B = (minv * self.input_matrix).applyfunc(_simplify_small)
         Cm, Dm = self.output_matrix(list(outputs.values()))
         return LinearStateSpace(
             sp.ImmutableMatrix(A), sp.ImmutableMatrix(B), Cm, Dm,
@@ -336,5 +336,31 @@ def _not_unique(el, kind: str, bonds: list[str]) -> str:
 def _tidy_matrix(m: sp.Matrix) -> sp.ImmutableMatrix:
     """Simplify entry by entry for small matrices (readability); leave large ones as they are."""
     if len(m) <= 400:
-        m = m.applyfunc(sp.simplify)
+        m = m.applyfunc(_simplify_small)
     return sp.ImmutableMatrix(m)
+
+
+def _inverse(m: sp.Matrix) -> sp.Matrix:
+    """``m**-1``: entry-wise for a diagonal ``m`` (sympy's general inverse expands the entries,
+    which on a long chain's reflected inertia does not end), else sympy's inverse."""
+    if m.is_diagonal():
+        return sp.diag(*(1 / m[i, i] for i in range(m.rows)))
+    return m.inv()
+
+
+_SIMPLIFY_MAX_NODES = 400
+"""Entries of more nodes than this are left as derived by :func:`_simplify_small` (simplify is
+super-linear: on the reflected inertia of a 1000-inertia chain it does not end)."""
+
+
+def _simplify_small(expr: sp.Expr) -> sp.Expr:
+    """``sympy.simplify(expr)`` for an entry of at most :data:`_SIMPLIFY_MAX_NODES` nodes, else ``expr``."""
+    count = 0
+    stack = [expr]
+    while stack:
+        e = stack.pop()
+        count += 1
+        if count > _SIMPLIFY_MAX_NODES:
+            return expr
+        stack.extend(e.args)
+    return sp.simplify(expr)

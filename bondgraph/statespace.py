@@ -37,9 +37,22 @@ class LinearStateSpace:
     parameters: tuple[sp.Symbol, ...] = ()
 
     def subs(self, values: Mapping) -> LinearStateSpace:
-        """Substitute parameter values (symbols or names as keys)."""
-        sub = {sp.Symbol(k) if isinstance(k, str) else k: v for k, v in values.items()}
-        mats = [sp.ImmutableMatrix(m.subs(sub)) for m in (self.A, self.B, self.C, self.D)]
+        """Substitute parameter values (symbols or names as keys), all at once.
+
+        Symbols are replaced simultaneously in one pass over each entry (``xreplace``), which
+        is linear in the size of the entries; sympy's ``subs`` substitutes one symbol after the
+        other, which on the entries of a 1000-inertia chain (2000 parameters) does not end.
+        Keys that are not symbols go through ``subs``.
+        """
+        sub = {sp.Symbol(k) if isinstance(k, str) else k: sp.sympify(v) for k, v in values.items()}
+        atoms = {k: v for k, v in sub.items() if isinstance(k, sp.Symbol)}
+        other = {k: v for k, v in sub.items() if not isinstance(k, sp.Symbol)}
+
+        def replace(m: sp.Matrix) -> sp.ImmutableMatrix:
+            m = m.xreplace(atoms)
+            return sp.ImmutableMatrix(m.subs(other) if other else m)
+
+        mats = [replace(m) for m in (self.A, self.B, self.C, self.D)]
         rest = tuple(p for p in self.parameters if p not in sub)
         return LinearStateSpace(*mats, self.state_names, self.input_names, self.output_names, rest)
 
