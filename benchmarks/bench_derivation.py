@@ -6,6 +6,9 @@ Workloads (issue 2):
   0-junction dampers, N states;
 * ``rigid``: :func:`bondgraph.library.rigid_chain` -- N inertias rigidly coupled by TFs,
   1 state and N-1 inertias in derivative causality;
+* ``large``: :func:`bondgraph.library.rigid_chain` at N = 1000 with symbolic and numeric ratios,
+  every TF forward or every other one reversed: derive, ``str``, ``state_space``, ``subs``,
+  ``lambdify``, each under 5 s, and the value checked (issue 17 item 9);
 * ``gearbox``: the 7-speed gearbox (``gearbox_models.seven_speed()``), all shift elements
   slipping and the 8 gear modes, each on a fresh graph -- skipped while it does not exist.
 
@@ -353,6 +356,70 @@ def chain_report(timings: list[Timing], scaling: dict[str, Scaling]) -> tuple[st
     return "\n".join(text), verdicts
 
 
+LARGE_CHAINS = (("symbolic", False), ("symbolic", True), ("numeric", False), ("numeric", True))
+"""(ratios, alternating TF orientation) of the large-chain rows (issue 17 item 9)."""
+
+
+def _large_ratios(kind: str, n: int) -> list | None:
+    """``None`` (symbols ``n_Gk``) or ``n - 1`` exact ratios between 2/3 and 3/2 (a fixed pattern)."""
+    return None if kind == "symbolic" else [sp.Rational(2 + k % 3, 2 + (k + 1) % 3) for k in range(n - 1)]
+
+
+def measure_large_chain(kind: str, alternating: bool, n: int) -> dict:
+    """Seconds for derive (build + causality + derivation), ``str(model)``, ``state_space()``,
+    ``LinearStateSpace.subs`` of every parameter and ``lambdify`` of the mass matrix; plus a
+    check of the derived reflected inertia against the closed form at those values."""
+    _fresh()
+    out: dict = {"chain": f"{kind}-{'alternating' if alternating else 'forward'}", "n": n}
+    ratios = _large_ratios(kind, n)
+    try:
+        t = time.perf_counter()
+        model = rigid_chain(n, ratios, alternating=alternating).derive()
+        out["derive"] = time.perf_counter() - t
+        t = time.perf_counter()
+        out["chars"] = len(str(model))
+        out["print"] = time.perf_counter() - t
+        t = time.perf_counter()
+        ss = model.state_space()
+        out["state_space"] = time.perf_counter() - t
+        values = {p: sp.Rational(11 + sum(map(ord, p.name)) % 7, 10) for p in model.parameters}
+        t = time.perf_counter()
+        numbers = ss.subs(values)
+        out["subs"] = time.perf_counter() - t
+        t = time.perf_counter()
+        sp.lambdify(list(model.parameters), model.mass_matrix[0, 0])
+        out["lambdify"] = time.perf_counter() - t
+        gains, g = [], sp.S.One
+        for k in range(n):
+            if k:
+                r = ratios[k - 1] if ratios else values[sp.Symbol(f"n_G{k}")]
+                g = g / r if alternating and k % 2 else g * r
+            gains.append(g)
+        expected = sum(values[sp.Symbol(f"I_J{k}")] * gains[k] ** 2 for k in range(n))
+        out["correct"] = bool(numbers.B[0, 0] == 1 / expected)
+    except (RecursionError, MemoryError) as exc:
+        out["error"] = _short(exc)
+    return out
+
+
+def large_chain_report(rows: list[dict]) -> tuple[str, dict]:
+    stages = ("derive", "print", "state_space", "subs", "lambdify")
+    body, verdicts = [], {}
+    for r in rows:
+        if "error" in r:
+            body.append([r["chain"], r["n"], *(["-"] * len(stages)), "-", f"error: {r['error']}"])
+            verdicts[f"large_{r['chain']}_{r['n']}_ok"] = False
+            continue
+        worst = max(r[k] for k in stages)
+        ok = worst < TARGET_TOTAL_S and r["correct"]
+        verdicts[f"large_{r['chain']}_{r['n']}_ok"] = ok
+        body.append([r["chain"], r["n"], *(s(r[k], 2) for k in stages), r["chars"],
+                     f"{'right' if r['correct'] else 'WRONG'} {verdict(ok)}"])
+    headers = ["chain", "N", "derive [s]", "str [s]", "state_space [s]", "subs [s]", "lambdify [s]", "str chars",
+               f"value, each < {TARGET_TOTAL_S:g} s"]
+    return table(headers, body), verdicts
+
+
 def gearbox_report(timings: list[Timing], why: str) -> tuple[str, dict]:
     if not timings:
         return f"7-speed gearbox: skipped ({why})", {}
@@ -435,6 +502,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--large-repeats", type=int, default=1, help="runs per size from N=1000 up")
     ap.add_argument("--chains", nargs="+", choices=sorted(CHAINS), default=list(CHAINS))
     ap.add_argument("--no-gearbox", action="store_true", help="skip the 7-speed gearbox")
+    ap.add_argument("--large-sizes", type=int, nargs="*", default=[TARGET_N],
+                    help="sizes of the large-chain rows (symbolic/numeric ratios, forward/alternating); none: skip")
     ap.add_argument("--peers", action="store_true", help="also run the installable peer tools side by side")
     ap.add_argument("--peer-sizes", type=int, nargs="+", default=[5, 10, 50, 200])
     ap.add_argument("--peer-limit", type=float, default=60.0, help="seconds allowed per peer case")
@@ -472,6 +541,17 @@ def main(argv: Sequence[str] | None = None) -> dict:
     results["chains"] = [t.as_dict() for t in timings]
     results["scaling"] = [sc.as_dict() for sc in scaling.values()]
     results["verdicts"].update(verdicts)
+
+    if args.large_sizes:
+        rows = [measure_large_chain(kind, alt, n) for n in args.large_sizes for kind, alt in LARGE_CHAINS]
+        text, verdicts = large_chain_report(rows)
+        say()
+        say("large rigid chains (issue 17 item 9): derive = build + causality + derivation, then str(model), "
+            "state_space(), LinearStateSpace.subs of every parameter, lambdify of M; value = B checked against "
+            "the closed form sum I_k prod g_j^2")
+        say(text)
+        results["large_chains"] = rows
+        results["verdicts"].update(verdicts)
 
     if not args.no_gearbox:
         gb, why = measure_gearbox()
