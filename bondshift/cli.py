@@ -77,6 +77,8 @@ _FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, s
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
 _OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics.")
+_GEARBOX = typer.Option("--gearbox", help="Gearbox: a library name (seven-speed, zf-8hp70) or a gearbox file "
+                        "(.toml/.yaml); default the thesis' seven-speed.")
 _JSON = typer.Option("--json", help="Print the metrics.json document on stdout (nothing else; no progress bar).")
 _SCENARIO = typer.Option("--scenario", help="Scenario file (.toml, .yaml or .json): operating point, controllers "
                          "and their settings. Options given on the command line override the file.")
@@ -95,6 +97,7 @@ def simulate(
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,
+    gearbox: Annotated[str, _GEARBOX] = "",
     scenario: Annotated[str | None, _SCENARIO] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[bool, _JSON] = False,
@@ -104,9 +107,10 @@ def simulate(
                      "settings calibrated for this shift (over the scenario file's)."),
     ] = None,
 ) -> None:
-    """Simulate one power-on upshift with one controller and write its diagram and metrics.
+    """Simulate one shift (any type, any gearbox) with one controller and write its diagram and metrics.
 
     Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``,
+    ``bondshift simulate -c pid --gearbox zf-8hp70 --from 7 --to 8``,
     ``bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json``,
     ``bondshift simulate -c pid --calibration calibration.toml`` (written by ``bondshift sweep``)
     """
@@ -176,6 +180,7 @@ def compare(
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,
+    gearbox: Annotated[str, _GEARBOX] = "",
     scenario: Annotated[str | None, _SCENARIO] = None,
     out: Annotated[str, _OUT] = "bondshift-out",
     as_json: Annotated[bool, _JSON] = False,
@@ -183,6 +188,7 @@ def compare(
     """Compare controllers on one shift: a metrics table, diagrams and an overlay.
 
     Examples: ``bondshift compare --controllers ramp,pid --speed 3000``,
+    ``bondshift compare --gearbox my-gearbox.toml --from 1 --to 2``,
     ``bondshift compare --scenario examples/scenario-3-4.toml --json > metrics.json``
     """
     from .shift_command import run_shift_command
@@ -235,6 +241,7 @@ def cycle(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the cycle.json document on stdout (nothing else; no progress).")
     ] = False,
+    gearbox: Annotated[str, _GEARBOX] = "",
 ) -> None:
     """Drive a pedal profile through the whole powertrain: the schedule picks the gears, a PID or ramp runs each shift.
 
@@ -250,7 +257,7 @@ def cycle(
     from .cycle_command import run_cycle_command
 
     run_cycle_command(profile, controller=controller, csv_file=csv_file, calibration=calibration, out=out,
-                      as_json=as_json, start_gear=start_gear, start_speed=start_speed)
+                      as_json=as_json, start_gear=start_gear, start_speed=start_speed, gearbox=gearbox or None)
 
 
 @app.command()

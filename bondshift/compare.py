@@ -32,7 +32,6 @@ from .scenarios import (
     LOCKUP_CAPACITY,
     ShiftRun,
     ShiftScenario,
-    _pack,
     build_plant,
     initial_state,
     ramp_controller,
@@ -78,7 +77,7 @@ def pid_controller(scenario: ShiftScenario, pedal: float, *, gains=None, setting
         output_acceleration=_output_acceleration(scenario, ratio_new),
     )
     engaged = plan.staying | {plan.oncoming, plan.offgoing}
-    limits = {GEARBOX_PREFIX + e: _pack(GEARBOX_PREFIX + e).max_dynamic_torque for e in engaged}
+    limits = {GEARBOX_PREFIX + e: plan.capacities[e] for e in engaged}
     return PIDShiftController(
         plan, dt=scenario.dt, gains=gains or DEFAULT_GAINS, settings=settings or PIDShiftSettings(),
         element_prefix=GEARBOX_PREFIX, inputs={"pedal": pedal, "grade": scenario.grade},

@@ -495,10 +495,20 @@ class CycleRun:
     files: list[Path]
 
 
+def _powertrain(gearbox: str | None):
+    """The default powertrain, around ``gearbox`` when one is named."""
+    from dataclasses import replace
+
+    from gearbox_models.gearboxes import load_gearbox
+    from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
+
+    return DEFAULT_POWERTRAIN if not gearbox else replace(DEFAULT_POWERTRAIN, gearbox=load_gearbox(gearbox))
+
+
 def run_cycle_command(profile: str | None = None, *, controller: str = "pid", csv_file: str | None = None,
                       calibration: str | None = None, out: str | os.PathLike[str] = "bondshift-out",
                       as_json: bool = False, start_gear: str | None = None, start_speed: float | None = None,
-                      echo=None) -> CycleRun:
+                      echo=None, gearbox: str | None = None) -> CycleRun:
     """Run ``bondshift cycle``: check the options, simulate, write the files, print.
 
     Parameters
@@ -520,6 +530,8 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
         :class:`bondshift.cycle.CycleSettings` defaults for a CSV profile.
     echo : callable, optional
         Prints a line to stdout (default :func:`typer.echo`).
+    gearbox : str, optional
+        ``--gearbox``: a library gearbox or a gearbox file (default the thesis' 7-speed).
 
     Returns
     -------
@@ -553,7 +565,7 @@ def run_cycle_command(profile: str | None = None, *, controller: str = "pid", cs
     with cycle_status(f"simulating the {prof.name} cycle with the {controller}",
                       enabled=False if as_json else None, total=prof.duration) as status:
         t0 = time.perf_counter()
-        result = run_cycle(prof, controller, settings=settings, calibration=cal,
+        result = run_cycle(prof, controller, settings=settings, calibration=cal, params=_powertrain(gearbox),
                            progress=lambda t, _total: status(completed=t))
         run_wall = time.perf_counter() - t0
         status("writing files")

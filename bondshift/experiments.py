@@ -94,6 +94,7 @@ from .scenarios import (
     full_load_limit,
     gear_numbers,
     initial_state,
+    output_speed_signal,
     ramp_controller,
     run_shift,
 )
@@ -248,7 +249,8 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
             tuning = (MIMO_MPC_TUNING if path is not None else MIMO_SPEED_PHASE_TUNING) if mimo else MPC_TUNING
         law = MPCSpeedLaw(plan, duration, tuning, mimo=mimo, dt=scenario.dt, capacity=cap_on, settings=s,
                           gains=gains, params=scenario.params, solver=solver, trajectory=path)
-    signals = SignalNames(output_torque_scale=1.0 / scenario.params.final_drive_ratio)
+    signals = SignalNames(output_speed=output_speed_signal(scenario.params.gearbox),
+                          output_torque_scale=1.0 / scenario.params.final_drive_ratio)
     return ShiftController(plan, law, dt=scenario.dt, settings=s, element_prefix=GEARBOX_PREFIX,
                            inputs={"pedal": pedal, "grade": scenario.grade}, capacity_limit=limits,
                            held={LOCKUP: LOCKUP_CAPACITY}, signals=signals, trajectory=path)

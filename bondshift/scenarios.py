@@ -50,6 +50,7 @@ __all__ = [
     "final_locked",
     "full_load_limit",
     "gear_capacities",
+    "output_speed_signal",
     "pid_for_plan",
     "ramp_controller",
     "ramp_for_plan",
@@ -272,6 +273,20 @@ def shift_actuator_parameters(scenario: ShiftScenario) -> ActuatorParameters:
     if scenario.actuator_lag_scale == 1.0:
         return DEFAULT_ACTUATOR
     return replace(DEFAULT_ACTUATOR, time_constant=DEFAULT_ACTUATOR.time_constant * scenario.actuator_lag_scale)
+
+
+def output_speed_signal(gearbox) -> str:
+    """The powertrain signal of the gearbox output speed [rad/s]: the flow of its output member's inertia.
+
+    Raises
+    ------
+    ScenarioError
+        When the output member has no inertia (massless): give it one to measure its speed.
+    """
+    if not gearbox.has_inertia(gearbox.output):
+        raise ScenarioError(f"the output member {gearbox.output!r} of {gearbox.name} is massless; the controllers "
+                            "measure its speed through its inertia: give it one")
+    return f"f({GEARBOX_PREFIX}{gearbox.inertia_element(gearbox.output)})"
 
 
 def _locked_elements(gear: str, gearbox) -> frozenset[str]:

@@ -23,7 +23,8 @@ import typer
 __all__ = ["OPTION_FIELDS", "given_on_command_line", "run_shift_command", "scenario_overrides"]
 
 OPTION_FIELDS = {"from_gear": "from_gear", "to_gear": "to_gear", "speed": "engine_speed_rpm",
-                 "torque": "engine_torque", "friction": "friction", "dt": "dt", "duration": "duration"}
+                 "torque": "engine_torque", "friction": "friction", "dt": "dt", "duration": "duration",
+                 "gearbox": "gearbox"}
 """Command parameter -> the :class:`~bondshift.scenarios.ShiftScenario` field it sets."""
 
 

@@ -848,9 +848,9 @@ class MPCSpeedLaw:
             raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
                                     f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
         if (plan.gearbox, plan.from_gear, plan.to_gear, plan.shift_type.value) != ("seven-speed", "3", "4", "POUS"):
-            raise ShiftControlError(f"the MPC's prediction model is the seven-speed's 3->4 POUS speed phase; found "
-                                    f"the {plan.shift_type.value} {plan.from_gear}->{plan.to_gear} of {plan.gearbox} "
-                                    "(use ramp or pid for it)")
+            raise ShiftControlError(f"the MPC's prediction model is the 3->4 speed phase of the seven-speed (POUS); "
+                                    f"found the {plan.shift_type.value} {plan.from_gear}->{plan.to_gear} of "
+                                    f"{plan.gearbox} (use ramp or pid for it)")
         if tuning is None:
             tuning = MIMO_MPC_TUNING if mimo else MPC_TUNING
         if not isinstance(tuning, MPCTuning):
