@@ -281,7 +281,13 @@ class _Evaluator:
                 f"singular algebraic loop through {elements}: the junction structure does not determine "
                 f"{[f'{k}[{b}]' for k, b in vars_]} (check the ratios and the power directions)"
             )
-        inverse = _exact_inverse(system)
+        try:
+            inverse = _exact_inverse(system)
+        except ValueError:  # singular although det() != 0: floating-point entries (e.g. 0.9413 * ...)
+            raise AlgebraicLoopError(
+                f"singular algebraic loop through {elements}: the junction structure does not determine "
+                f"{[f'{k}[{b}]' for k, b in vars_]} (check the ratios and the power directions)"
+            ) from None
         for i, v in enumerate(vars_):
             terms = [(inverse[i, j], rhs[j]) for j in range(n) if inverse[i, j] != 0]
             result = self.unknowns.combine(terms)

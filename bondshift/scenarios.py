@@ -195,7 +195,25 @@ class ShiftScenario:
         from .limits import MAX_SHIFT_DURATION_S, check_duration  # issue 17: an unbounded duration hangs
 
         check_duration(self.duration, MAX_SHIFT_DURATION_S, "duration", dt=self.dt, error=ScenarioError)
+        self._check_interlock()
         object.__setattr__(self, "engine_torque", self._checked_torque())
+
+    def _check_interlock(self) -> None:
+        """Refuse what a TCU's interlock refuses: reverse while rolling, and a gear that over-revs the engine."""
+        gb = self.params.gearbox
+        for g in (self.from_gear, self.to_gear):
+            if g not in gb.forward_gears:
+                raise ScenarioError(f"interlock: the shift {self.from_gear}->{self.to_gear} engages or leaves {g!r}, "
+                                    f"which is not a forward gear, while the car rolls (the engine at "
+                                    f"{self.engine_speed_rpm:g} rpm in {self.from_gear}); shift it at standstill")
+        limit = self.params.full_load_speeds_rpm[-1]
+        after = self.engine_speed_rpm * gear_numbers(self.to_gear, self.params)[0] / gear_numbers(
+            self.from_gear, self.params)[0]
+        for what, speed in (("before", self.engine_speed_rpm), ("after", after)):
+            if speed > limit * (1 + 1e-9):
+                raise ScenarioError(f"interlock: the engine would turn at {speed:.0f} rpm {what} the shift "
+                                    f"{self.from_gear}->{self.to_gear}, above its limit {limit:g} rpm (the end of the "
+                                    f"full-load curve); choose a lower speed")
 
     def _checked_torque(self) -> float:
         """The engine torque, checked against what the engine reaches at the speed (coast snapped)."""

@@ -336,6 +336,8 @@ class Gearbox:
         problems = validate_gearbox(self)
         if problems:
             raise GearboxError(problems, self.name)
+        order = {m: i for i, m in enumerate(self.members)}  # one value, whatever order the inertias came in
+        object.__setattr__(self, "inertias", tuple(sorted(self.inertias, key=lambda mv: order[mv[0]])))
 
     # --- names ------------------------------------------------------------------------------
     @cached_property

@@ -163,7 +163,8 @@ assert abs(abs(fit.derived["R"]) - 4.40) < 0.02          # ... and |R| to 4.40
 
 # %%
 teeth = fit_tooth_counts(fit)
-print(f"tooth counts: zs1={teeth.zs1}, zs2={teeth.zs2}, zr={teeth.zr}, zs3={teeth.zs3}, zr3={teeth.zr3}")
+rav, set3 = teeth.teeth["rav"], teeth.teeth["set3"]
+print(f"tooth counts: zs1={rav['sun1']}, zs2={rav['sun2']}, zr={rav['ring']}, zs3={set3['sun']}, zr3={set3['ring']}")
 print("h from the tooth counts:", tuple(round(v, 4) for v in teeth.h))
 print(teeth.fit.table())
 

@@ -114,8 +114,10 @@ def test_run_cycle_errors():
         run_cycle("short", "mpc")
     with pytest.raises(CycleError, match="whole number of dt"):
         run_cycle("short", duration=1.005)
-    with pytest.raises(CycleError, match="start_gear"):
-        CycleSettings(start_gear="R")
+    with pytest.raises(CycleError, match="start_gear must be a forward gear of seven-speed"):
+        run_cycle("short", settings=CycleSettings(start_gear="R"))
+    with pytest.raises(CycleError, match="start_gear must be a gear name"):
+        CycleSettings(start_gear="")
     with pytest.raises(CycleError, match="start_engine_speed_rpm"):
         CycleSettings(start_engine_speed_rpm=500.0)
     with pytest.raises(CycleError, match="min_gear_time"):
