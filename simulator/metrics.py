@@ -35,7 +35,6 @@ from scipy import signal as sps
 from .results import Phase, Results, ResultsError, UnknownSignalError, interpolate
 
 __all__ = [
-    "DEFAULT_SHIFT_ELEMENTS",
     "ISO2631_WD",
     "MetricsError",
     "ShiftMetrics",
@@ -64,8 +63,6 @@ __all__ = [
     "wd_sos",
 ]
 
-DEFAULT_SHIFT_ELEMENTS = ("Cl1", "Cl2", "Cl3", "Cl4", "Br1", "Br2")
-"""Shift elements of the 7-speed gearbox, looked for when no clutch elements are given."""
 
 ISO2631_WD = {"f1": 0.4, "Q1": 1 / math.sqrt(2), "f2": 100.0, "Q2": 1 / math.sqrt(2), "f3": 2.0, "f4": 2.0, "Q4": 0.63}
 """ISO 2631-1:1997 Table A.2 parameters of the Wd weighting [Hz and dimensionless]."""
@@ -517,16 +514,10 @@ def _resolve_elements(results: Results, elements: Iterable[str] | None, lookup: 
     if elements is not None:
         return tuple(elements)
     declared = results.metadata.get("clutch_elements")
-    if declared:
+    if declared is not None:
         return tuple(declared)
-    found = []
-    for el in DEFAULT_SHIFT_ELEMENTS:
-        try:
-            clutch_power(results, el, **lookup)
-        except UnknownSignalError:
-            continue
-        found.append(el)
-    return tuple(found)
+    raise MetricsError("the clutch energy needs the shift elements: pass clutch_elements=[...] or record them as "
+                       "metadata['clutch_elements'] (the simulator's results do)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -762,8 +753,8 @@ def compute_metrics(
         Signal of the output-shaft torque [N m] for the dip (None: NaN).
     clutch_elements : iterable of str, optional
         Shift elements whose friction energy is summed.  Default: ``metadata["clutch_elements"]``
-        if set, else those of :data:`DEFAULT_SHIFT_ELEMENTS` that have signals (see
-        :func:`clutch_power`).  With no element the energy and power are NaN.
+        (the simulator records the gearbox's); neither is a :class:`MetricsError` (the metrics know
+        no gearbox).  With no element (``()``) the energy and power are NaN.
     jerk_cutoff_hz, jerk_filter_order : float, int
         The jerk low-pass (see :func:`jerk`).
     window : (float, float), optional

@@ -231,8 +231,17 @@ def _shift_results() -> Results:
         {"a_vehicle": a, "tau_out": tau, "tau_Cl2": np.full_like(t, 150.0), "w_Cl2": slip},
         units={"a_vehicle": "m/s^2", "tau_out": "N*m"},
         phases=UPSHIFT,
-        metadata={"solver_failures": 2},
+        metadata={"solver_failures": 2, "clutch_elements": ("Cl2",)},
     )
+
+
+def test_the_metrics_know_no_gearbox():
+    """Without the shift elements given or recorded the clutch energy is an error, not a guess of names."""
+    r = _shift_results()
+    bare = Results(r.time, r.signals, units=r.units, phases=r.phases, metadata={"solver_failures": 2})
+    with pytest.raises(MetricsError, match="the clutch energy needs the shift elements"):
+        compute_metrics(bare)
+    assert compute_metrics(bare, clutch_elements=["Cl2"]).clutch_energy_J > 0
 
 
 def test_compute_metrics_on_synthetic_shift():
@@ -298,7 +307,8 @@ def test_the_oncoming_element_comes_from_the_metadata_and_may_carry_a_prefix():
                    metadata={**r.metadata, "oncoming": "Cl1"})
     m = compute_metrics(meta)
     assert m.completed and m.failure_reason is None
-    unlocked = Results(r.time, r.signals, units=r.units, phases=r.phases, metadata={"oncoming": "Cl1"})
+    unlocked = Results(r.time, r.signals, units=r.units, phases=r.phases,
+                       metadata={"oncoming": "Cl1", "clutch_elements": ("Cl2",)})
     assert not compute_metrics(unlocked).completed
 
 
