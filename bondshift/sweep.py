@@ -130,6 +130,7 @@ SCENARIO_PARAMETERS: dict[str, type] = {
     "dt": float,
     "friction": str,
     "hydraulic": bool,
+    "gearbox": str,  # a library gearbox or a gearbox file (default the thesis' seven-speed)
 }
 """Scenario parameters of a spec and their types (``ShiftScenario`` fields, plus ``shift``)."""
 
@@ -372,7 +373,28 @@ def _axes(params: Any, design: str, where: str) -> list[Axis]:
             raise SweepError(f"{where}: unknown key {name!r}; allowed: {_allowed([*SCENARIO_PARAMETERS, 'controller'])}"
                              f", and tables of controller settings {_allowed(CONTROLLER_PARAMETERS)}")
         axes.append(_axis(name, value, design, f"{where}.{name}"))
+    _check_gears(axes, where)
     return axes
+
+
+def _check_gears(axes: Sequence[Axis], where: str) -> None:
+    """Every gear of the spec is a gear of every gearbox it names (default: the thesis')."""
+    from gearbox_models.gearboxes import load_gearbox
+
+    by_name = {a.name: a for a in axes}
+    names = by_name["gearbox"].values if "gearbox" in by_name else ("",)
+    for name in names:
+        try:
+            gearbox = load_gearbox(name or None)
+        except ValueError as exc:
+            raise SweepError(f"{where}.gearbox: {exc}") from None
+        table = gearbox.table
+        for key in ("shift", "from_gear", "to_gear"):
+            for v in by_name[key].values if key in by_name else ():
+                for g in _parse_shift(v, f"{where}.{key}") if key == "shift" else (v,):
+                    if g not in table:
+                        raise SweepError(f"{where}.{key}: unknown gear {g!r} of {gearbox.name}; gears are "
+                                         f"{_allowed(table)}")
 
 
 def _kind(name: str) -> type:
@@ -414,14 +436,8 @@ def _check_value(name: str, v, where: str):
 
         if v not in FRICTION_MODELS:
             raise SweepError(f"{where}: unknown friction model {v!r}; allowed: {_allowed(FRICTION_MODELS)}")
-    elif name in ("shift", "from_gear", "to_gear"):
-        from gearbox_models.gearboxes import as_gearbox
-
-        table = as_gearbox(None).table  # sweeps run the default gearbox (the thesis')
-        gears = _parse_shift(v, where) if name == "shift" else (v,)
-        for g in gears:
-            if g not in table:
-                raise SweepError(f"{where}: unknown gear {g!r}; gears are {_allowed(table)}")
+    elif name == "shift":
+        _parse_shift(v, where)  # the gears are checked against the spec's gearbox by _check_gears
     return v
 
 
@@ -499,6 +515,8 @@ def resolve_inputs(point: Mapping[str, Any]) -> dict[str, Any]:
         point["from_gear"], point["to_gear"] = _parse_shift(point.pop("shift"))
     controller = point.pop("controller", "ramp")
     inputs: dict[str, Any] = {k: point.get(k, v) for k, v in SCENARIO_DEFAULTS.items()}
+    if point.get("gearbox"):  # only when named: the run ids of the thesis' gearbox stay what they were
+        inputs["gearbox"] = point["gearbox"]
     inputs["controller"] = controller
     for k in sorted(point):
         if "." in k and k.split(".")[0] == controller:
@@ -521,7 +539,7 @@ def _settings(inputs: Mapping[str, Any]) -> dict[str, float]:
 def _scenario(inputs: Mapping[str, Any]):
     from .scenarios import ShiftScenario
 
-    return ShiftScenario(**{k: inputs[k] for k in SCENARIO_DEFAULTS})
+    return ShiftScenario(**{k: inputs[k] for k in SCENARIO_DEFAULTS}, gearbox=inputs.get("gearbox", ""))
 
 
 def _metric_columns(name: str, value) -> dict[str, Any]:

@@ -323,3 +323,18 @@ def test_cli_sweep_serial_with_pareto_and_calibration(tmp_path):
     r = CliRunner().invoke(app, ["sweeps", "pareto", str(out), "-o", str(tmp_path / "p2.png")])
     assert r.exit_code == 0, r.output
     assert Path(tmp_path / "p2.png").is_file()
+
+
+def test_a_spec_names_its_gearbox():
+    """Gears are checked against the spec's gearbox; runs of the default gearbox keep their ids."""
+    spec = {"name": "8hp", "parameters": {"gearbox": "zf-8hp70", "shift": ["7-8", "3-4"], "duration": 1.0}}
+    runs = SweepSpec.from_dict(spec).runs()
+    assert {r["gearbox"] for r in runs} == {"zf-8hp70"} and {r["to_gear"] for r in runs} == {"8", "4"}
+    from bondshift.sweep import _scenario
+
+    assert _scenario(runs[0]).params.gearbox.name == "zf-8hp70"
+    with pytest.raises(SweepError, match="unknown gear '8' of seven-speed"):
+        SweepSpec.from_dict({"name": "7", "parameters": {"shift": "7-8"}})
+    with pytest.raises(SweepError, match=r"parameters\.gearbox: unknown gearbox 'zf-9hp'"):
+        SweepSpec.from_dict({"name": "9", "parameters": {"gearbox": "zf-9hp"}})
+    assert "gearbox" not in SweepSpec.from_dict(SMALL).runs()[0]
