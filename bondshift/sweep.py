@@ -480,8 +480,12 @@ def _axis(name: str, value, design: str, where: str) -> Axis:
     return Axis(name, values=(_check_value(name, value, where),))
 
 
-def load_spec(path: str | os.PathLike) -> SweepSpec:
-    """Read and validate a sweep spec from a ``.toml``, ``.yaml``/``.yml`` or ``.json`` file."""
+def load_spec(path: str | os.PathLike, gearbox: str | None = None) -> SweepSpec:
+    """Read and validate a sweep spec from a ``.toml``, ``.yaml``/``.yml`` or ``.json`` file.
+
+    ``gearbox`` (``bondshift sweep --gearbox``) sets ``parameters.gearbox`` of a spec that names
+    none; a spec that names one and a different ``gearbox`` is an error (one meaning per run).
+    """
     p = Path(path)
     if not p.is_file():
         raise SweepError(f"sweep spec {str(p)!r} does not exist")
@@ -504,7 +508,20 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
         if type(exc).__module__.startswith("yaml"):
             raise SweepError(f"{p.name}: cannot parse: {' '.join(str(exc).split())}") from None
         raise
-    return SweepSpec.from_dict(data if data is not None else {}, where=p.name)
+    data = data if data is not None else {}
+    if gearbox:
+        data = _with_gearbox(data, gearbox, p.name)
+    return SweepSpec.from_dict(data, where=p.name)
+
+
+def _with_gearbox(data: Any, gearbox: str, where: str) -> Any:
+    if not isinstance(data, Mapping) or not isinstance(data.get("parameters", {}), Mapping):
+        return data  # from_dict names the problem
+    params = dict(data.get("parameters", {}))
+    if params.get("gearbox", gearbox) != gearbox:
+        raise SweepError(f"{where}: parameters.gearbox is {params['gearbox']!r} and --gearbox {gearbox!r}; give one")
+    params["gearbox"] = gearbox
+    return {**data, "parameters": params}
 
 
 # ----------------------------------------------------------------------------- one run

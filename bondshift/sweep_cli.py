@@ -15,6 +15,8 @@ from typing import Annotated
 
 import typer
 
+from .extras import require_extra
+
 __all__ = ["calibrate_command", "pareto_command", "sweep_app", "sweep_command"]
 
 sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Pareto front, calibration.",
@@ -23,6 +25,8 @@ sweep_app = typer.Typer(name="sweeps", help="Scenario sweeps on Dask: run, Paret
 
 _OUT = typer.Option("-o", "--out", help="Results folder (a Parquet dataset, written as runs finish).")
 _OBJ = typer.Option("--objectives", help="Comma-separated objectives (default: those of the sweep's spec).")
+_RESULTS_MODULES = ("pyarrow", "pandas")
+"""What a sweep needs without Dask (--serial) and to read its results: the Parquet dataset and its DataFrame."""
 _FORCE = typer.Option("--force", help="Replace an output file (figure, calibration) that exists.")
 
 
@@ -83,6 +87,8 @@ def sweep_command(
         str | None, typer.Option("--calibration", help="Also write the best settings per shift (.toml or .json).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    gearbox: Annotated[str, typer.Option("--gearbox", help="Gearbox of every run (a library name or a gearbox "
+                                         "file) when the spec names none.")] = "",
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Run the scenario sweep SPEC; results stream to a Parquet dataset in --out.
@@ -98,11 +104,12 @@ def sweep_command(
 
     check_sweep_options(scheduler=scheduler, workers=workers, serial=serial, resume=resume, overwrite=overwrite,
                         retry_failed=retry_failed)
+    require_extra("sweep", "bondshift sweep", _RESULTS_MODULES if serial else None)  # before the heavy imports
     if pareto:
         refuse_overwrite(pareto, force, "--pareto")
     if calibration:
         refuse_overwrite(calibration, force, "--calibration")
-    the_spec = load_spec(spec)
+    the_spec = load_spec(spec, gearbox=gearbox or None)
     try:
         summary = run_sweep(the_spec, out, executor="serial" if serial else "dask", scheduler=scheduler,
                             n_workers=workers, resume=resume, retry_failed=retry_failed, overwrite=overwrite,
@@ -141,6 +148,7 @@ def pareto_command(
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Plot the Pareto front of a sweep (default: jerk vs clutch energy vs shift time) and list its runs."""
+    require_extra("sweep", "bondshift sweeps pareto", _RESULTS_MODULES)
     from .files import refuse_overwrite
     from .sweep import load_results, pareto_front, plot_pareto
 
@@ -161,6 +169,7 @@ def calibrate_command(
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Write the best controller settings per shift type of a sweep as a calibration file."""
+    require_extra("sweep", "bondshift sweeps calibrate", _RESULTS_MODULES)
     from .files import refuse_overwrite
     from .sweep import load_results, stored_spec, write_calibration
 

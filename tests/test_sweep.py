@@ -338,3 +338,16 @@ def test_a_spec_names_its_gearbox():
     with pytest.raises(SweepError, match=r"parameters\.gearbox: unknown gearbox 'zf-9hp'"):
         SweepSpec.from_dict({"name": "9", "parameters": {"gearbox": "zf-9hp"}})
     assert "gearbox" not in SweepSpec.from_dict(SMALL).runs()[0]
+
+
+def test_sweep_gearbox_option(tmp_path):
+    from bondshift.sweep import load_spec
+
+    path = tmp_path / "s.toml"
+    path.write_text('name = "g"\n[parameters]\nshift = "7-8"\nduration = 1.0\n')
+    assert {r["gearbox"] for r in load_spec(path, gearbox="zf-8hp70").runs()} == {"zf-8hp70"}
+    with pytest.raises(SweepError, match="unknown gear '8' of seven-speed"):
+        load_spec(path)
+    path.write_text('name = "g"\n[parameters]\nshift = "7-8"\ngearbox = "zf-8hp70"\n')
+    with pytest.raises(SweepError, match="give one"):
+        load_spec(path, gearbox="seven-speed")
