@@ -427,28 +427,11 @@ def save_calibration(calibration: Calibration, path: str | os.PathLike) -> Path:
     return write_text_atomic(out, text)
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
+_TOML_HEADER = "# bondshift calibration: best controller settings per shift type (bondshift sweep)\n"
 
 
 def _toml(data: Mapping[str, Any]) -> str:
-    def scalars(d):
-        return [f"{k} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, Mapping)]
+    """``data`` as TOML text (tomli-w), under a one-line comment saying what the file is."""
+    import tomli_w
 
-    lines = ["# bondshift calibration: best controller settings per shift type (bondshift sweep)", *scalars(data)]
-    lines += ["", "[weights]", *scalars(data["weights"])]
-    for name, s in data["shifts"].items():
-        head = f"shifts.{json.dumps(name)}"
-        lines += ["", f"[{head}]", *scalars(s), f"[{head}.settings]", *scalars(s["settings"])]
-        for c, e in s.get("controllers", {}).items():
-            lines += [f"[{head}.controllers.{c}]", *scalars(e), f"[{head}.controllers.{c}.settings]",
-                      *scalars(e["settings"])]
-    return "\n".join(lines) + "\n"
+    return _TOML_HEADER + tomli_w.dumps(data)
