@@ -385,7 +385,7 @@ def shift_cost(metrics: Mapping, target: float, scales: CostScales = CostScales(
 
     .. math::
 
-        J = \\frac{\\hat j}{5\\,\\mathrm{m/s^3}} + \\frac{E}{5\\,\\mathrm{kJ}}
+        J = \\frac{\\hat j}{5\\,\\mathrm{m/s^3}} + \\frac{E}{3.5\\,\\mathrm{kJ}}
           + \\frac{e_{rms}}{5\\,\\mathrm{rad/s}}
           + \\Big(\\frac{T_{speed} - T}{0.2\\,T}\\Big)^2 + 10\\,n_{viol} + 10\\,[\\text{not completed}]
 

@@ -76,7 +76,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -158,7 +158,8 @@ reproducible: ``python -m bondshift.experiments --tune``):
   2500 rpm / 250 N m, Coulomb friction, hydraulic actuators, dt 10 ms) under
   :class:`ShiftController` with :class:`PIDSpeedLaw` and :data:`SHIFT_SETTINGS`;
 * **cost**: the mean over the target durations 0.3, 0.4, 0.5 s of
-  :func:`bondshift.experiments.shift_cost` -- peak jerk / 5 m/s^3 + clutch energy / 5 kJ +
+  :func:`bondshift.experiments.shift_cost` -- peak jerk / 5 m/s^3 + clutch energy / 5 kJ (then; 3.5 kJ
+  since, see below) +
   RMS input-speed tracking error / 5 rad/s + ((measured - target speed phase) /
   (0.2 target))^2 + 10 per constraint violation + 10 for an incomplete shift;
 * **search**: :func:`controllers.pid.tune_pid`, log10 box ``kp`` 1-100, ``ki`` 1-3000,
@@ -659,9 +660,8 @@ class ModelInversion:
         return Mi[0, 0] * rhs0 + Mi[0, 1] * rhs1, Mi[1, 0] * rhs0 + Mi[1, 1] * rhs1
 
 
-@cache
 def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuator=None) -> LinearPredictionModel:
-    """The MPC's prediction model of the 3 -> 4 speed phase (built once per argument set, cached).
+    """The MPC's prediction model of the 3 -> 4 speed phase (cached per powertrain, dt, MVs and actuator).
 
     The gearbox alone (:func:`gearbox_models.seven_speed.seven_speed` with ``params``'
     ratios and member inertias) in the mode ``{"Cl2": "locked"}``, with the engine, pump and
@@ -694,11 +694,22 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
         The oncoming clutch's :class:`~gearbox_models.actuator.HydraulicActuator` (default
         the default actuator of the Cl1 pack).
     """
-    from gearbox_models.actuator import HydraulicActuator
+    from gearbox_models.actuator import DEFAULT_ACTUATOR
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
     params = DEFAULT_POWERTRAIN if params is None else params
-    actuator = HydraulicActuator(clutch=params.gearbox.pack("Cl1")) if actuator is None else actuator
+    if actuator is None:
+        return _speed_phase_model(params, float(dt), bool(mimo), params.gearbox.pack("Cl1"), DEFAULT_ACTUATOR)
+    return _speed_phase_model(params, float(dt), bool(mimo), actuator.clutch, actuator.parameters)
+
+
+@lru_cache(maxsize=32)
+def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters) -> LinearPredictionModel:
+    """:func:`speed_phase_model`, cached on what it depends on: the powertrain, ``dt``, ``mimo`` and the
+    actuator's pack and parameters (a fresh actuator object per call used to miss the cache every time)."""
+    from gearbox_models.actuator import HydraulicActuator
+
+    actuator = HydraulicActuator(clutch=clutch, parameters=parameters)
     base = LinearPredictionModel.from_mode_functions(
         _gearbox_functions(params), dt, mv=["tau_Cl1"], md=list(MODEL_MD), outputs=list(_OUTPUT_NAMES),
         actuators={"tau_Cl1": actuator}, disturbance="auto")

@@ -244,3 +244,17 @@ def test_the_calibrations_move_along_the_jerk_heat_trade_off():
     for r in (comfort, default, low):
         assert r["mimo_constraint_violations"] == r["pid_constraint_violations"] == 0
         assert abs(r["mimo_speed_phase_s"] - r["pid_speed_phase_s"]) <= 0.02
+
+
+def test_the_prediction_model_cache_hits_for_equal_actuators():
+    """Issue 13: a fresh actuator object per call must not miss the cache (it grew without bound)."""
+    from controllers.shift_control import _speed_phase_model, speed_phase_model
+    from gearbox_models.actuator import HydraulicActuator
+    from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
+
+    pack = DEFAULT_POWERTRAIN.gearbox.pack("Cl1")
+    first = speed_phase_model(None, 0.01, False, HydraulicActuator(clutch=pack))
+    size = _speed_phase_model.cache_info().currsize
+    assert speed_phase_model(None, 0.01, False, HydraulicActuator(clutch=pack)) is first
+    assert speed_phase_model(None, 0.01, False) is first  # the default actuator is the same one
+    assert _speed_phase_model.cache_info().currsize == size
