@@ -11,10 +11,17 @@ is integrated in the new mode:
 * a locked element whose reaction exceeds its static capacity breaks loose, slipping in
   the direction of that reaction.
 
+* an element whose friction has a stick band :math:`b > 0` (:attr:`FrictionSpec.stick_band`)
+  tries to lock when its slip falls to :math:`b`, and again at zero slip.
+
 States map across a switch through the storage elements: every inertia's speed and every
-compliance's displacement is evaluated in the old mode and the new mode's states are read
-from them.  Switches happen at zero slip (lock-up) or from a locked state (break-loose), so
-the speeds are continuous and generalised momentum is conserved.  Controller outputs are
+compliance's displacement is evaluated in the old mode, and the new mode's state is their
+projection onto its kinematics in the kinetic-energy metric (:meth:`ModePlant.project`):
+generalized momentum is conserved, compliance states are kept, and the state is unchanged
+when the old speeds already satisfy the new constraints (a break-loose, or a lock-up at zero
+slip up to round-off).  The kinetic energy a projection removes (the residual slip of a located
+lock-up, or the stick band) is booked as dissipation of the element that locked, so stored
+energy and the integrated power balance stay equal.  Controller outputs are
 held over a sample; actuator capacities are interpolated linearly between sample instants.
 """
 
@@ -347,8 +354,9 @@ class HybridSimulator:
         while start < end - 1e-15:
             ua, ca_ = u0 + (u1 - u0) * start, c0 + (c1 - c0) * start
             h = (end - start) * self.dt
+            armed = self._armed(mode, locked, x, ua, ca_, sigma)
             x1, e1, g1, y1 = mode.advance(x, energy, ua, u1, ca_, c1, sigma, h)
-            crossed = self._crossed(mode, locked, g1, c1)
+            crossed = self._crossed(mode, locked, g1, c1, armed)
             if not crossed:
                 return x1, e1, mode, locked, sigma, (y1 if guard_count == 0 else None)
             # locate the first crossing by bisection in [start, end]
@@ -357,7 +365,7 @@ class HybridSimulator:
                 mid = 0.5 * (lo + hi)
                 um, cm = ua + (u1 - ua) * mid, ca_ + (c1 - ca_) * mid
                 _, _, gm, _ = mode.advance(x, energy, ua, um, ca_, cm, sigma, mid * h)
-                if self._crossed(mode, locked, gm, cm):
+                if self._crossed(mode, locked, gm, cm, armed):
                     hi = mid
                 else:
                     lo = mid
@@ -365,7 +373,8 @@ class HybridSimulator:
             ue, ce = ua + (u1 - ua) * frac, ca_ + (c1 - ca_) * frac
             x, energy, ge, _ = mode.advance(x, energy, ua, ue, ca_, ce, sigma, frac * h)
             te = t0 + (start + frac * (end - start)) * self.dt
-            mode, locked, sigma, x = self._switch(te, mode, locked, sigma, x, ue, ce, ge, switches)
+            mode, locked, sigma, x, energy = self._switch(te, mode, locked, sigma, x, energy, ue, ce, ge, armed,
+                                                          switches)
             start = start + frac * (end - start)
             guard_count += 1
             if guard_count > 50:
@@ -375,13 +384,29 @@ class HybridSimulator:
                 )
         return x, energy, mode, locked, sigma, None
 
-    def _crossed(self, mode: ModePlant, locked, g: np.ndarray, cap: np.ndarray) -> list[int]:
+    def _armed(self, mode: ModePlant, locked, x, u, cap, sigma) -> np.ndarray:
+        """Which slipping elements with a stick band are outside it now (their band edge is a lock-up trial).
+
+        An element whose slip :math:`\\sigma\\omega` is at least its band :math:`b > 0` at the
+        start of a segment tries to lock when the slip falls below :math:`b`; inside the band
+        (after a failed trial or a break-loose) only zero slip is an event.
+        """
+        band = self.plant.stick_band
+        armed = np.zeros(len(self.plant.elements), dtype=bool)
+        slipping = np.array([e not in locked for e in self.plant.elements])
+        if not np.any(slipping & (band > 0)):
+            return armed
+        g = mode.evaluate_guards(x, u, cap, sigma)
+        return slipping & (band > 0) & (g >= band)
+
+    def _crossed(self, mode: ModePlant, locked, g: np.ndarray, cap: np.ndarray, armed: np.ndarray) -> list[int]:
+        band = self.plant.stick_band
         out = []
         for k, e in enumerate(self.plant.elements):
             if e in locked:
                 if g[k] > 0:
                     out.append(k)
-            elif g[k] < 0 and cap[k] > 0:
+            elif cap[k] > 0 and (g[k] < 0 or (armed[k] and g[k] < band[k])):
                 out.append(k)
         return out
 
@@ -389,45 +414,82 @@ class HybridSimulator:
     def _consistent(trial: ModePlant, xt, u, cap, sigma, storage: Mapping[str, float], residual: float) -> bool:
         """Whether the speeds now are those of the locked mode (no jump in any speed).
 
-        ``residual`` is the slip left at the located instant; speeds may differ by a few
-        times that much (the ratios of the gear sets), but not by more.
+        ``residual`` is the slip left at the located instant (or the stick band); speeds may
+        differ by a few times that much (the ratios of the gear sets), but not by more.
         """
         after = trial.flows_of(xt, u, cap, sigma)
         scale = max(1.0, max(abs(v) for v in storage.values()))
         tol = 1e-6 * scale + 100.0 * abs(residual)
         return all(abs(after[n] - storage[n]) <= tol for n in storage)
 
-    def _switch(self, te, mode, locked, sigma, x, u, cap, g, switches):
+    def _switch(self, te, mode, locked, sigma, x, energy, u, cap, g, armed, switches):
+        """Apply the switches of every crossed guard at ``te``; project the state onto the new mode.
+
+        The new mode's state is :meth:`ModePlant.project` of the old speeds (momentum-conserving,
+        exact when they already satisfy the new kinematics); the kinetic energy it removes is
+        added to the energy accumulators of the elements that locked, so the energy balance
+        closes.
+        """
         p = self.plant
         storage = mode.flows_of(x, u, cap, sigma)
-        for k in self._crossed(mode, locked, g, cap):
+        crossed = self._crossed(mode, locked, g, cap, armed)
+        locking = []
+        for k in crossed:
             e = p.elements[k]
-            if e in locked:  # break loose in the direction of the reaction
-                y = mode.evaluate_outputs(x, u, cap, sigma)
-                reaction = y[mode.output_index[f"e({e})"]]
-                new_locked = locked - {e}
-                sigma = sigma.copy()
-                sigma[k] = 1.0 if reaction >= 0 else -1.0
-                switches.append(ModeSwitch(te, e, "locked", "slipping",
-                                           f"reaction {reaction:.1f} N m exceeds static capacity"))
+            if e in locked:
+                locked, sigma = self._break_loose(te, mode, locked, sigma, x, u, cap, k, switches)
+            elif self._try_lock(te, mode, locked, sigma, x, u, cap, k, storage, switches):
+                locked = locked | {e}
+                locking.append(e)
+            elif armed[k] and g[k] >= 0:  # entered its stick band unable to hold: slips on into the band
+                switches[-1] = ModeSwitch(te, e, "slipping", "slipping",
+                                          f"entered its stick band ({p.stick_band[k]:g} rad/s), {switches[-1].reason}")
             else:
-                trial = p.mode(locked | {e})
-                xt = trial.state_from(storage)
-                gt = trial.evaluate_guards(xt, u, cap, sigma)
-                y = mode.evaluate_outputs(x, u, cap, sigma)
-                residual = y[mode.output_index[f"f({e})"]]
-                if gt[k] <= 0 and self._consistent(trial, xt, u, cap, sigma, storage, residual):
-                    new_locked = locked | {e}
-                    y = trial.evaluate_outputs(xt, u, cap, sigma)
-                    switches.append(ModeSwitch(te, e, "slipping", "locked",
-                                               f"slip reached zero, reaction {y[trial.output_index[f'e({e})']]:.1f} "
-                                               "N m within static capacity"))
-                else:
-                    new_locked = locked
-                    sigma = sigma.copy()
-                    sigma[k] = -sigma[k]
-                    why = "capacity too low to lock" if gt[k] > 0 else "locking would need an impulse (tie-up)"
-                    switches.append(ModeSwitch(te, e, "slipping", "slipping", f"slip reversed ({why})"))
-            locked = frozenset(new_locked)
-        mode = p.mode(locked)
-        return mode, locked, sigma, mode.state_from(storage)
+                sigma = sigma.copy()
+                sigma[k] = -sigma[k]
+                switches[-1] = ModeSwitch(te, e, "slipping", "slipping", f"slip reversed ({switches[-1].reason})")
+        locked = frozenset(locked)
+        new = p.mode(locked)
+        if new is mode:
+            return mode, locked, sigma, x, energy
+        projection = new.project(storage, u)
+        energy = energy.copy()
+        owners = locking or [p.elements[k] for k in crossed]
+        for e in owners:
+            energy[p.one_ports.index(e)] += projection.energy_loss / len(owners)
+        return new, locked, sigma, projection.state, energy
+
+    @staticmethod
+    def _break_loose(te, mode, locked, sigma, x, u, cap, k, switches):
+        """Release locked element ``k``, slipping in the direction of its reaction."""
+        e = mode.plant.elements[k]
+        y = mode.evaluate_outputs(x, u, cap, sigma)
+        reaction = y[mode.output_index[f"e({e})"]]
+        sigma = sigma.copy()
+        sigma[k] = 1.0 if reaction >= 0 else -1.0
+        switches.append(ModeSwitch(te, e, "locked", "slipping", f"reaction {reaction:.1f} N m exceeds static capacity"))
+        return locked - {e}, sigma
+
+    def _try_lock(self, te, mode, locked, sigma, x, u, cap, k, storage, switches) -> bool:
+        """The lock-up trial of slipping element ``k``: lock if the locked mode holds without an impulse.
+
+        The trial state is the projection of the speeds now onto the locked mode; the element
+        locks when its reaction there is within its static capacity and no speed has to jump
+        by more than the slip left.  Appends the :class:`ModeSwitch` (a lock, or the reason it
+        did not lock, which the caller completes) and returns whether it locked.
+        """
+        p = self.plant
+        e = p.elements[k]
+        trial = p.mode(frozenset(locked | {e}))
+        xt = trial.project(storage, u).state
+        gt = trial.evaluate_guards(xt, u, cap, sigma)
+        residual = mode.evaluate_outputs(x, u, cap, sigma)[mode.output_index[f"f({e})"]]
+        if gt[k] <= 0 and self._consistent(trial, xt, u, cap, sigma, storage, residual):
+            y = trial.evaluate_outputs(xt, u, cap, sigma)
+            switches.append(ModeSwitch(te, e, "slipping", "locked",
+                                       f"slip reached {abs(residual):.3g} rad/s, reaction "
+                                       f"{y[trial.output_index[f'e({e})']]:.1f} N m within static capacity"))
+            return True
+        why = "capacity too low to lock" if gt[k] > 0 else "locking would need an impulse (tie-up)"
+        switches.append(ModeSwitch(te, e, "slipping", "slipping", why))
+        return False

@@ -33,7 +33,15 @@ from bondgraph import BondGraph, C, I, OnePort
 from codegen import make_functions
 from codegen.sx import to_sx
 
-__all__ = ["SLIP_EPSILON", "FrictionSpec", "HybridPlant", "IntegrationError", "ModePlant", "PlantConventionError"]
+__all__ = [
+    "SLIP_EPSILON",
+    "FrictionSpec",
+    "HybridPlant",
+    "IntegrationError",
+    "ModePlant",
+    "PlantConventionError",
+    "Projection",
+]
 
 SLIP_EPSILON = 1e-9
 """Offset [rad/s] selecting the one-sided limit of a friction law at zero slip."""
@@ -81,12 +89,19 @@ class FrictionSpec:
         The two symbols of ``torque``.
     static_ratio
         Static over dynamic capacity (lock-up holds while ``|reaction| <= ratio * capacity``).
+    stick_band
+        Slip speed [rad/s], >= 0, below which the element is stuck when it can hold: a slipping
+        element tries to lock when its slip falls to ``stick_band`` (0: when it reaches zero,
+        Coulomb and Stribeck) and again at zero slip.  At a lock-up inside the band the speeds
+        are projected onto the locked kinematics (:meth:`ModePlant.project`); the kinetic
+        energy the projection removes is booked as the element's dissipation.
     """
 
     torque: sp.Expr
     slip: sp.Symbol
     capacity: sp.Symbol
     static_ratio: float = 1.0
+    stick_band: float = 0.0
 
     @classmethod
     def coulomb(cls, static_ratio: float = 1.0) -> FrictionSpec:
@@ -96,13 +111,20 @@ class FrictionSpec:
 
     @classmethod
     def from_law(cls, law, static_ratio: float | None = None) -> FrictionSpec:
-        """From a law object with ``torque(slip, capacity, backend=SYMPY)`` (see :mod:`gearbox_models.friction`)."""
+        """From a law of :mod:`gearbox_models.friction`: its slipping torque and its stick band.
+
+        The torque is ``law.slipping_torque(slip, capacity, backend=SYMPY)`` (the law itself,
+        or for :class:`~gearbox_models.friction.Karnopp` its slip branch: its stick band is the
+        plant's locked mode), the band ``law.stick_band`` [rad/s] (a law without these
+        attributes: ``law.torque`` and no band).
+        """
         w, c = sp.symbols("w c")
         from gearbox_models.friction import SYMPY  # the law library lives with the gearbox
 
-        expr = law.torque(w, c, backend=SYMPY)
+        torque = getattr(law, "slipping_torque", law.torque)
+        expr = torque(w, c, backend=SYMPY)
         ratio = static_ratio if static_ratio is not None else float(law.static_capacity(1.0))
-        return cls(sp.sympify(expr), w, c, ratio)
+        return cls(sp.sympify(expr), w, c, ratio, float(getattr(law, "stick_band", 0.0)))
 
 
 class HybridPlant:
@@ -165,6 +187,8 @@ class HybridPlant:
         self.storage = tuple(n for n, el in graph.elements.items() if isinstance(el, (I, C)))
         self.all_signals = _signals_in_order(graph)
         self.storage_parameter = {n: _number(graph.elements[n].parameter, self.parameters, n) for n in self.storage}
+        self.inertias = tuple(n for n in self.storage if isinstance(graph.elements[n], I))
+        self.stick_band = np.array([self.friction[e].stick_band for e in self.elements])
         extra = [s for s in self.all_signals if s not in self.external_inputs and s not in self._torque_signals]
         if extra:
             raise ValueError(
@@ -235,6 +259,9 @@ def _check_friction(name: str, spec: FrictionSpec) -> None:
     if not (np.isfinite(spec.static_ratio) and spec.static_ratio > 0):
         raise PlantConventionError(name, f"friction of {name!r} has static_ratio {spec.static_ratio!r}; it must be a "
                                    "positive number (static over dynamic capacity)")
+    if not (np.isfinite(spec.stick_band) and spec.stick_band >= 0):
+        raise PlantConventionError(name, f"friction of {name!r} has stick_band {spec.stick_band!r}; it must be a "
+                                   "finite slip speed >= 0 [rad/s]")
 
 
 def _number(expr: sp.Expr, values: Mapping[str, float], element: str) -> float:
@@ -294,6 +321,7 @@ class ModePlant:
             torques[e] = sigma[k] * to_sx(
                 spec.torque, {spec.slip: ca.fabs(slip) + SLIP_EPSILON, spec.capacity: cap[k]}
             )
+        self._build_kinematics(x, u_ext, y0, index)
         u = self._assemble_inputs(u_ext, torques)
         xdot = self.fns.dynamics(x, u)
         y = self.fns.outputs(x, u)
@@ -310,6 +338,19 @@ class ModePlant:
         self.output_index = index
         self.derivative = ca.Function("xdot", [x, u_ext, cap, sigma], [xdot], ["x", "u", "cap", "sigma"], ["xdot"])
         self._integrator(x, u_ext, cap, sigma, xdot, power)
+
+    def _build_kinematics(self, x: ca.SX, u_ext: ca.SX, y0: ca.SX, index: Mapping[str, int]) -> None:
+        """The inertia flows :math:`v(x, u)` of this mode and their Jacobian :math:`\\partial v/\\partial x`.
+
+        Built once from the generated output function (no sympy at run time); used by
+        :meth:`project`.  The flows do not depend on the friction torques.
+        """
+        p = self.plant
+        flows = ca.vertcat(*[y0[index[f"f({n})"]] for n in p.inertias]) if p.inertias else ca.SX(0, 1)
+        self._kinematics = ca.Function("kinematics", [x, u_ext], [flows, ca.jacobian(flows, x)])
+        self._inertia_states = np.array(
+            [i for i, n in enumerate(self.state_elements) if isinstance(p.graph.elements[n], I)], dtype=int)
+        self._masses = np.array([p.storage_parameter[n] for n in p.inertias], dtype=float)
 
     def _assemble_inputs(self, u_ext: ca.SX, torques: Mapping[str, ca.SX]) -> ca.SX:
         p = self.plant
@@ -471,6 +512,60 @@ class ModePlant:
             out[n] = float(y[self.output_index[key]])
         return out
 
+    def inertia_kinematics(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+        """Inertia flows :math:`v` [rad/s] (:attr:`HybridPlant.inertias` order), :math:`K = \\partial v/\\partial x_I`.
+
+        ``K`` has one column per inertia state of this mode (:math:`v = K x_I + v_r` for the
+        linear kinematics of gear sets, :math:`v_r` from compliance states and flow inputs).
+        """
+        v, jac = self._kinematics(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
+        return v.full().ravel(), jac.full()[:, self._inertia_states]
+
+    def project(self, storage_values: Mapping[str, float], u) -> Projection:
+        """This mode's state closest to the storage values in the kinetic-energy metric.
+
+        With :math:`M` the diagonal of inertias [kg m^2], :math:`v^-` the inertia flows before
+        the switch (``storage_values``) and :math:`v(x) = K x_I + v_r` the flows of this mode,
+
+        .. math::
+            x_I^+ = \\arg\\min_{x_I} \\lVert M^{1/2}(K x_I + v_r - v^-)\\rVert^2
+                  = x_I^0 + (K^T M K)^{-1} K^T M \\,(v^- - v(x^0)),
+
+        starting from :math:`x^0` = :meth:`state_from` (the state read from the old speeds);
+        compliance states are kept.  The normal equations :math:`K^T M (v^+ - v^-) = 0` say the
+        generalized momenta :math:`K^T M v` of this mode are conserved (a plastic impact on the
+        new constraint); the kinetic energy removed, :math:`\\tfrac12\\lVert v^- - v^+\\rVert_M^2`
+        for linear kinematics, is returned to be booked as dissipation.  When the old speeds
+        already satisfy this mode's kinematics to round-off, :math:`x^0` is returned unchanged.
+
+        Parameters
+        ----------
+        storage_values
+            Flow [rad/s] of every inertia and effort [N m] of every compliance (:meth:`flows_of`).
+        u
+            External inputs (the flows may depend on flow-source inputs).
+
+        Returns
+        -------
+        Projection
+        """
+        x0 = self.state_from(storage_values)
+        p = self.plant
+        if not p.inertias or self._inertia_states.size == 0:
+            return Projection(x0, 0.0, 0.0)
+        v_old = np.array([storage_values[n] for n in p.inertias], dtype=float)
+        v0, K = self.inertia_kinematics(x0, u)
+        residual = v_old - v0
+        if np.max(np.abs(residual)) <= ROUND_OFF * max(1.0, float(np.max(np.abs(v_old)))):
+            return Projection(x0, _kinetic(self._masses, v_old) - _kinetic(self._masses, v0), 0.0)
+        w = np.sqrt(self._masses)
+        dx = np.linalg.lstsq(w[:, None] * K, w * residual, rcond=None)[0]
+        x = x0.copy()
+        x[self._inertia_states] += dx
+        v_new, _ = self.inertia_kinematics(x, u)
+        loss = _kinetic(self._masses, v_old) - _kinetic(self._masses, v_new)
+        return Projection(x, loss, float(np.max(np.abs(v_new - v_old))))
+
     def state_from(self, storage_values: Mapping[str, float]) -> np.ndarray:
         """This mode's state from the flows (I) / displacements (C) of the storage elements."""
         vals = []
@@ -479,6 +574,35 @@ class ModePlant:
             v = storage_values[n]
             vals.append(v * self.plant.storage_parameter[n] if isinstance(el, C) else v)
         return np.array(vals, dtype=float)
+
+
+@dataclass(frozen=True)
+class Projection:
+    """The state of a new mode projected from the old speeds (:meth:`ModePlant.project`).
+
+    Attributes
+    ----------
+    state
+        The new mode's state.
+    energy_loss
+        Kinetic energy the projection removed [J] (>= 0 up to round-off for linear kinematics
+        without flow inputs): the dissipation of the impact on the new constraint.
+    speed_change
+        Largest change of an inertia's flow [rad/s].
+    """
+
+    state: np.ndarray
+    energy_loss: float
+    speed_change: float
+
+
+ROUND_OFF = 64 * np.finfo(float).eps
+"""Relative speed mismatch below which :meth:`ModePlant.project` keeps the state read from the old speeds."""
+
+
+def _kinetic(masses: np.ndarray, v: np.ndarray) -> float:
+    """:math:`\\tfrac12 \\sum_i m_i v_i^2` [J]."""
+    return 0.5 * float(np.dot(masses, v * v))
 
 
 _STEP_COUNTS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
