@@ -73,6 +73,8 @@ _FROM = typer.Option("--from", help="Gear before the shift.")
 _TO = typer.Option("--to", help="Gear after the shift.")
 _SPEED = typer.Option("--speed", help="Engine speed before the shift [rpm].")
 _TORQUE = typer.Option("--torque", help="Engine torque before the shift [N m].")
+_PEDAL = typer.Option("--pedal", help="Pedal 0..1 instead of --torque: the engine torque of the map at --speed "
+                      "(0: pedal released, the power-off shift at the engine's drag).")
 _FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, stribeck, karnopp.")
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
@@ -94,6 +96,7 @@ def simulate(
     to_gear: Annotated[str, _TO] = "4",
     speed: Annotated[float, _SPEED] = 2500.0,
     torque: Annotated[float, _TORQUE] = 250.0,
+    pedal: Annotated[float | None, _PEDAL] = None,
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,
@@ -135,7 +138,7 @@ def simulate(
     file = load_scenario_file(scenario) if scenario is not None else None
     given = given_on_command_line(ctx)
     the_scenario = (file or ScenarioFile(path=None)).shift_scenario(
-        scenario_overrides(ctx.params, given, file is not None))
+        scenario_overrides(ctx.params, given, file is not None, file.scenario if file else None))
     names = [controller] if "controller" in given or file is None or not file.controllers else list(file.controllers)
     if len(names) != 1:
         raise ValueError(f"simulate runs one controller and the scenario file names {len(names)} "
@@ -177,6 +180,7 @@ def compare(
     to_gear: Annotated[str, _TO] = "4",
     speed: Annotated[float, _SPEED] = 2500.0,
     torque: Annotated[float, _TORQUE] = 250.0,
+    pedal: Annotated[float | None, _PEDAL] = None,
     friction: Annotated[str, _FRICTION] = "coulomb",
     dt: Annotated[float, _DT] = 0.01,
     duration: Annotated[float, _DURATION] = 3.0,

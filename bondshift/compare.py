@@ -452,7 +452,9 @@ class Comparison:
         """The ``metrics.json`` document (validated against the schema), as ``--json`` prints it."""
         from .schema import metrics_document
 
-        return metrics_document(self.description(), {n: r.metrics for n, r in self.runs.items()})
+        kind = self.scenario.shift_type.value
+        by_controller = {n: {**r.metrics, "shift_type": kind} for n, r in self.runs.items()}
+        return metrics_document(self.description(), by_controller)
 
 
 def compare(

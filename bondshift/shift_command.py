@@ -34,8 +34,12 @@ def given_on_command_line(ctx: typer.Context) -> set[str]:
     return {name for name in ctx.params if getattr(ctx.get_parameter_source(name), "name", None) in given}
 
 
-def scenario_overrides(params: Mapping[str, Any], given: set[str], have_file: bool) -> dict[str, Any]:
+def scenario_overrides(params: Mapping[str, Any], given: set[str], have_file: bool,
+                       file_fields: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ShiftScenario fields the command line sets: those given, or all of them without a file.
+
+    ``--pedal P`` (instead of ``--torque``) sets the engine torque of the engine map at the
+    scenario's speed and that pedal: ``--pedal 0`` is the power-off shift at the engine's drag.
 
     Parameters
     ----------
@@ -45,9 +49,38 @@ def scenario_overrides(params: Mapping[str, Any], given: set[str], have_file: bo
         The parameters given by the user (:func:`given_on_command_line`).
     have_file : bool
         Whether a scenario file fills in the rest.
+    file_fields : mapping, optional
+        The scenario file's fields (for the speed ``--pedal`` applies at).
+
+    Raises
+    ------
+    click.UsageError
+        For ``--pedal`` with ``--torque``, or a pedal outside 0..1.
     """
-    return {field: params[opt] for opt, field in OPTION_FIELDS.items()
-            if opt in params and (opt in given or not have_file)}
+    out = {field: params[opt] for opt, field in OPTION_FIELDS.items()
+           if opt in params and (opt in given or not have_file)}
+    if params.get("pedal") is not None:
+        out["engine_torque"] = _torque_at_pedal(params, given, out, file_fields or {})
+    return out
+
+
+def _torque_at_pedal(params: Mapping[str, Any], given: set[str], fields: Mapping[str, Any],
+                     file_fields: Mapping[str, Any]) -> float:
+    """Engine torque [N m] of the map at ``--pedal`` and the scenario's speed."""
+    import math
+
+    import click
+
+    from gearbox_models.powertrain import engine_torque_at
+    from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, rpm
+
+    pedal = params["pedal"]
+    if "torque" in given:
+        raise click.UsageError("--pedal and --torque both set the engine torque: give one of them")
+    if not (math.isfinite(pedal) and 0.0 <= pedal <= 1.0):
+        raise click.UsageError(f"--pedal must be in 0..1 (0: pedal released, a power-off shift), found {pedal!r}")
+    speed = fields.get("engine_speed_rpm", file_fields.get("engine_speed_rpm", 2500.0))
+    return float(engine_torque_at(float(pedal), rpm(float(speed)), DEFAULT_POWERTRAIN))
 
 
 def _controller_names(command_names: Sequence[str], from_command_line: bool, file, single: bool) -> list[str]:
@@ -102,7 +135,7 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
 
     file = load_scenario_file(scenario_path) if scenario_path is not None else None
     given = given_on_command_line(ctx)
-    overrides = scenario_overrides(ctx.params, given, file is not None)
+    overrides = scenario_overrides(ctx.params, given, file is not None, file.scenario if file else None)
     scenario = (file or ScenarioFile(path=None)).shift_scenario(overrides)
     names = _controller_names(command_names, controller_param in given, file, single)
     settings = dict(file.settings) if file is not None else {}
