@@ -3,8 +3,8 @@
 import json
 
 import pytest
-
 from cli_helpers import run_main
+
 from gearbox_models.powertrain import engine_torque_at
 from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, rpm
 
