@@ -25,7 +25,6 @@ if os.path.basename(sys.argv[0]).removesuffix(".exe") == "bondshift":  # the con
 import typer  # noqa: E402  (after the start-up handler: importing the command line takes seconds)
 
 from . import __version__  # noqa: E402
-from .models import available_models, load_model  # noqa: E402
 
 app = typer.Typer(
     name="bondshift",
@@ -206,10 +205,9 @@ def compare(
                                       as_json=as_json))
 
 
-def _profile_names() -> str:
-    from .cycle import PROFILES
-
-    return ", ".join(PROFILES)
+CYCLE_PROFILES = ("thesis", "short")
+"""The built-in pedal profiles named in ``cycle --help`` (the keys of ``bondshift.cycle.PROFILES``, which a test
+compares; written out so that ``--help`` does not import the drive cycle, ~1.4 s)."""
 
 
 @app.command()
@@ -217,7 +215,8 @@ def cycle(
     profile: Annotated[
         str | None,
         typer.Argument(metavar="PROFILE", show_default=False,
-                       help=f"Built-in pedal profile: {_profile_names()} (default thesis); or a .csv file, as --csv."),
+                       help=f"Built-in pedal profile: {', '.join(CYCLE_PROFILES)} (default thesis); or a .csv file, "
+                       "as --csv."),
     ] = None,
     controller: Annotated[
         str, typer.Option("--controller", "-c", help="Shift controller of every shift: pid or ramp.")
@@ -328,7 +327,7 @@ def draw(
     from bondgraph.drawing import draw as draw_graph
 
     from .files import atomic_output, refuse_overwrite
-    from .models import parse_mode
+    from .models import load_model, parse_mode
 
     refuse_overwrite(output, force, "-o")
     graph = load_model(model)
@@ -351,6 +350,15 @@ def _mount_sweeps() -> None:
 _mount_sweeps()
 
 
+def _mount_export() -> None:
+    from .export_cli import export_app
+
+    app.add_typer(export_app, name="export")
+
+
+_mount_export()
+
+
 @app.command("models")
 def list_models(
     as_json: Annotated[bool, typer.Option("--json", help="Print {name: description} as JSON.")] = False,
@@ -359,6 +367,8 @@ def list_models(
 
     Examples: ``bondshift models``, ``bondshift models --json``
     """
+    from .models import available_models
+
     models = available_models()
     if as_json:
         import json

@@ -1,0 +1,119 @@
+"""``bondshift export``: derived models out of Python (FMU, MATLAB .mat, callable C).
+
+Mounted in :mod:`bondshift.cli` as ``app.add_typer(export_app, name="export")``::
+
+    bondshift export fmu seven-speed --mode Cl2=locked -o speed_phase.fmu
+    bondshift export fmu mass-spring-damper --param I_m=2 --param C_k=0.01 --param R_d=0.5 -o msd.fmu
+
+Every error a user can cause is a ``ValueError`` naming what to fix (one line through
+``bondshift.cli.main``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["export_app", "parse_assignments", "resolve_target"]
+
+export_app = typer.Typer(name="export", help="Export a derived model and mode: FMI 2.0 FMU, MATLAB .mat, C.",
+                         no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
+                         rich_markup_mode=None)
+
+_MODEL = typer.Argument(help="A library model or gearbox name, a gearbox file (.toml/.yaml) or a bond-graph file.")
+_MODE = typer.Option("--mode", help="Modes, e.g. Cl2=locked or A=locked,B=locked (a bare name means locked).")
+_PARAM = typer.Option("--param", help="NAME=VALUE: start value of a symbolic parameter (repeatable).")
+_OUTPUT = typer.Option("--output", help="An output spec, e.g. 'f(Cl3)' or 'e(Cl2)' (repeatable; default: every "
+                                        "inertia's flow, every compliance's effort, every locked element's effort).")
+_ID = typer.Option("--id", help="Model identifier (a C identifier; default from the output file name).")
+_FORCE = typer.Option("--force", help="Replace the output if it exists.")
+_SYMBOLIC = typer.Option("--symbolic", help="Gearbox: keep ratios and inertias symbolic, as parameters "
+                                            "starting at the gearbox's numbers.")
+
+
+class AssignmentError(ValueError):
+    """A ``NAME=VALUE`` option that is not one."""
+
+
+def parse_assignments(items: list[str] | None, option: str) -> dict[str, float]:
+    """``["I_m=2", "C_k=0.01"]`` -> ``{"I_m": 2.0, "C_k": 0.01}``.
+
+    Raises
+    ------
+    AssignmentError
+        For an item without ``=``, an empty name or a value that is not a number.
+    """
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise AssignmentError(f"{option} {item!r}: expected NAME=VALUE with a number, e.g. {option} I_m=0.5") \
+                from None
+    return out
+
+
+def resolve_target(model: str, mode: list[str] | None, params: list[str] | None, outputs: list[str] | None,
+                   identifier: str | None, symbolic: bool = False):
+    """The :class:`export.ExportTarget` of a model name/file and the command-line options."""
+    from export import export_target, gearbox_target
+
+    from .gearbox_command import locked_elements
+    from .models import gearbox_for, load_model, parse_mode
+
+    values = parse_assignments(params, "--param")
+    gearbox = gearbox_for(model)
+    if gearbox is not None:
+        return gearbox_target(gearbox, locked_elements(gearbox, mode), values, outputs, symbolic=symbolic,
+                              identifier=identifier)
+    if symbolic:
+        raise AssignmentError(f"--symbolic applies to gearboxes; {model!r} is not one (its symbols are parameters "
+                              "already: give their start values with --param)")
+    return export_target(load_model(model), parse_mode(mode) or None, values, outputs, identifier=identifier)
+
+
+def _identifier(identifier: str | None, out: Path) -> str:
+    from export import c_identifier
+
+    return c_identifier(identifier or out.stem, "model identifier (--id, default the output file name)")
+
+
+@export_app.command("fmu")
+def fmu_command(
+    model: Annotated[str, _MODEL],
+    out: Annotated[Path, typer.Option("-o", "--out", help="The .fmu file to write.")],
+    mode: Annotated[list[str] | None, _MODE] = None,
+    param: Annotated[list[str] | None, _PARAM] = None,
+    output: Annotated[list[str] | None, _OUTPUT] = None,
+    start: Annotated[list[str] | None, typer.Option("--start", help="NAME=VALUE: start value of a state or an "
+                                                                    "input (repeatable; default 0).")] = None,
+    identifier: Annotated[str | None, _ID] = None,
+    symbolic: Annotated[bool, _SYMBOLIC] = False,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Write an FMI 2.0 FMU (Model Exchange and Co-Simulation) of a model in one mode.
+
+    Examples: ``bondshift export fmu seven-speed --mode Cl2=locked -o speed_phase.fmu``,
+    ``bondshift export fmu mass-spring-damper --param I_m=2 --param C_k=0.01 --param R_d=0.5 -o msd.fmu``
+    """
+    from export import export_fmu
+    from export.atomic import check_target
+
+    check_target(out, force)  # before deriving: refuse early
+    target = resolve_target(model, mode, param, output, _identifier(identifier, out), symbolic)
+    starts = parse_assignments(start, "--start")
+    states = set(target.functions.state_names)
+    unknown = sorted(set(starts) - states - set(target.functions.input_names))
+    if unknown:
+        raise AssignmentError(f"--start {unknown}: not states or inputs of this mode (states "
+                              f"{list(target.functions.state_names)}, inputs {list(target.functions.input_names)})")
+    path = export_fmu(target, out, force=force, x_start={k: v for k, v in starts.items() if k in states},
+                      u_start={k: v for k, v in starts.items() if k not in states})
+    fns = target.functions
+    typer.echo(f"wrote {path} ({target.identifier}: {fns.n_states} states, {fns.n_inputs} inputs, "
+               f"{fns.n_outputs} outputs, {fns.n_parameters} parameters)")
