@@ -6,8 +6,15 @@ with the system C compiler (``gcc -O2 -shared -fPIC`` by default) and loaded bac
 hash of the generated C source (and of the compiler command), so a model compiles once
 per machine: later runs, and other processes, load the cached file.
 
-Cache directory: ``$BONDSHIFT_CACHE`` if set, else ``.bondshift-cache/`` under the
-current working directory.
+Cache directory (:func:`default_cache_dir`): ``compiled/`` in the per-user cache folder of
+bondshift (:func:`cache_root`: ``platformdirs.user_cache_dir("bondshift")``, e.g.
+``~/.cache/bondshift`` on Linux), so every folder a user works in shares one cache; the
+environment variable ``BONDSHIFT_CACHE_DIR`` moves that folder (CI sets it inside the clone), and
+``BONDSHIFT_CACHE``, the older name, still names the compiled-code folder itself.
+
+The first build of a library says ``compiling <name> ...`` on stderr when stderr is a terminal
+(a person waits for it; pipes, CI logs and tests keep stderr for errors only), and always at
+level INFO on the logger ``codegen.compiled``.
 
 Every cache entry ``<stem>.so`` has a sidecar ``<stem>.so.check`` (its size and SHA-256, written
 after the library is complete and renamed into place).  An entry is loaded only when the
@@ -29,6 +36,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -43,6 +51,7 @@ __all__ = [
     "DEFAULT_FLAGS",
     "CompiledLibrary",
     "cache_entry_problem",
+    "cache_root",
     "check_path",
     "compile_functions",
     "default_cache_dir",
@@ -58,10 +67,48 @@ _CHECK_SUFFIX = ".check"
 _log = logging.getLogger(__name__)
 
 
+CACHE_DIR_ENV = "BONDSHIFT_CACHE_DIR"
+"""Environment variable that moves bondshift's cache folder (:func:`cache_root`)."""
+COMPILED_DIR_ENV = "BONDSHIFT_CACHE"
+"""Older environment variable naming the compiled-code folder itself (still honoured, after ``CACHE_DIR_ENV``)."""
+
+
+def cache_root() -> Path:
+    """bondshift's per-user cache folder: ``$BONDSHIFT_CACHE_DIR``, else ``platformdirs.user_cache_dir("bondshift")``.
+
+    Nothing is created here; the folders are made on first use.
+    """
+    env = os.environ.get(CACHE_DIR_ENV)
+    if env:
+        return Path(env).expanduser()
+    from platformdirs import user_cache_dir
+
+    return Path(user_cache_dir("bondshift", appauthor=False))
+
+
 def default_cache_dir() -> Path:
-    """``$BONDSHIFT_CACHE`` if set, else ``./.bondshift-cache`` (created on first use)."""
-    env = os.environ.get("BONDSHIFT_CACHE")
-    return Path(env) if env else Path.cwd() / ".bondshift-cache"
+    """The compiled-code cache: ``<cache_root()>/compiled``, or ``$BONDSHIFT_CACHE`` when only that is set.
+
+    ``BONDSHIFT_CACHE_DIR`` wins over ``BONDSHIFT_CACHE`` when both are set.
+    """
+    older = os.environ.get(COMPILED_DIR_ENV)
+    if older and not os.environ.get(CACHE_DIR_ENV):
+        return Path(older).expanduser()
+    return cache_root() / "compiled"
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return stream is not None and bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):  # no isatty, or a closed stream
+        return False
+
+
+def _announce(name: str, cache: Path) -> None:
+    """The ``compiling <name> ...`` line of a first build (stderr only when it is a terminal; INFO log always)."""
+    _log.info("compiling %s into %s", name, cache)
+    if _is_terminal(sys.stderr):
+        print(f"compiling {name} ... (once; cached in {cache})", file=sys.stderr, flush=True)
 
 
 def find_compiler(compiler: str | None = None) -> str:
@@ -178,6 +225,7 @@ def compile_functions(
     if problem is not None:
         _log.warning("compile cache: %s %s; rebuilding it", so_path, problem)
     if not cached:
+        _announce(name, cache)
         _build(source, stem, cache, so_path, compiler, flags)
     try:
         loaded = {n: ca.external(n, str(so_path)) for n in names}

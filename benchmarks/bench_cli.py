@@ -1,0 +1,136 @@
+"""The command line as a new user feels it: start-up and one shift, end to end, in fresh processes.
+
+``python -m benchmarks.bench_cli [--runs 5] [--no-cold]`` prints one row per case, each timed as
+wall time of a new process of the ``bondshift`` console script (median of the runs):
+
+* ``bondshift --help`` (target: under 0.5 s), and the import of :mod:`bondshift.cli` alone;
+* ``bondshift simulate -c pid --json`` warm: after one warm-up run, in the same folder, with the
+  compile cache filled;
+* the same in a new empty folder (the per-user compile cache is still warm: nothing compiles);
+* cold: a new empty folder and an empty compile cache (``BONDSHIFT_CACHE_DIR`` set to a new
+  folder: every library compiles, one ``compiling ...`` line each on stderr).
+
+Each simulate row checks that stdout is the metrics document with a completed shift, and reports
+how many ``compiling`` lines stderr showed.  Run it on a quiet machine: the machine's load
+average is printed with the rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+HELP_TARGET_S = 0.5
+"""Target wall time of ``bondshift --help`` [s] (issue 18)."""
+WARM_SIMULATE_TARGET_S = 3.0
+"""Target wall time of a warm ``bondshift simulate -c pid`` end to end [s] (issue 18)."""
+SIMULATE = ["simulate", "-c", "pid", "--json"]
+
+
+def _command() -> list[str]:
+    """The console script beside this interpreter, else ``python -m bondshift.cli``."""
+    script = Path(sys.executable).with_name("bondshift")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "bondshift.cli"]
+
+
+def _run(argv: Sequence[str], cwd: Path, env: dict[str, str]) -> tuple[float, subprocess.CompletedProcess]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(list(argv), cwd=cwd, env=env, capture_output=True, text=True, timeout=1800, check=False)
+    elapsed = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} exited {proc.returncode}: {proc.stderr.strip()[-500:]}")
+    return elapsed, proc
+
+
+def _check_metrics(stdout: str) -> None:
+    controllers = json.loads(stdout)["controllers"]  # metrics.json: controller name -> its metrics
+    failed = [name for name, m in controllers.items() if not m.get("completed", True)]
+    if failed:
+        raise RuntimeError(f"the benchmark's shift did not complete with {', '.join(failed)}")
+
+
+def _row(name: str, times: list[float], target: float | None = None, compiling: int | None = None) -> dict:
+    median = statistics.median(times)
+    met = "" if target is None else ("yes" if median < target else "NO")
+    return {"case": name, "median_s": median, "min_s": min(times), "runs": len(times), "target_s": target,
+            "met": met, "compiling": compiling}
+
+
+def measure_help(runs: int, env: dict[str, str], cwd: Path) -> list[dict]:
+    """``bondshift --help`` and ``import bondshift.cli`` rows."""
+    help_times = [_run([*_command(), "--help"], cwd, env)[0] for _ in range(runs)]
+    imports = [_run([sys.executable, "-c", "import bondshift.cli"], cwd, env)[0] for _ in range(runs)]
+    return [_row("bondshift --help", help_times, HELP_TARGET_S), _row("python -c 'import bondshift.cli'", imports)]
+
+
+def _simulate(cwd: Path, env: dict[str, str]) -> tuple[float, int]:
+    elapsed, proc = _run([*_command(), *SIMULATE, "-o", str(cwd / "out")], cwd, env)
+    _check_metrics(proc.stdout)
+    return elapsed, proc.stderr.count("compiling ")
+
+
+def measure_simulate(runs: int, env: dict[str, str], root: Path, cold: bool) -> list[dict]:
+    """Warm, fresh-folder and (optionally) cold-cache rows of ``simulate -c pid --json``."""
+    warm_dir = root / "warm"
+    warm_dir.mkdir()
+    _simulate(warm_dir, env)  # fills the compile cache the next runs use
+    warm = [_simulate(warm_dir, env) for _ in range(runs)]
+    rows = [_row("simulate -c pid --json, warm", [t for t, _ in warm], WARM_SIMULATE_TARGET_S,
+                 max(c for _, c in warm))]
+    fresh = []
+    for i in range(runs):
+        folder = root / f"fresh-{i}"
+        folder.mkdir()
+        fresh.append(_simulate(folder, env))
+    rows.append(_row("simulate, new folder (cache warm)", [t for t, _ in fresh], None, max(c for _, c in fresh)))
+    if cold:
+        folder, cache = root / "cold", root / "cold-cache"
+        folder.mkdir()
+        t, n = _simulate(folder, {**env, "BONDSHIFT_CACHE_DIR": str(cache), "BONDSHIFT_CACHE": str(cache)})
+        size = sum(p.stat().st_size for p in cache.rglob("*") if p.is_file()) if cache.exists() else 0
+        rows.append(_row(f"simulate, new folder, empty cache ({size / 1e6:.1f} MB compiled)", [t], None, n))
+    return rows
+
+
+def report(rows: list[dict]) -> str:
+    """The rows as a fixed-width table."""
+    lines = [f"{'case':52s} {'median [s]':>10s} {'min [s]':>8s} {'runs':>4s} {'target':>7s} {'met':>4s} "
+             f"{'compiling':>9s}"]
+    for r in rows:
+        target = f"{r['target_s']:.1f}" if r["target_s"] is not None else "-"
+        comp = "-" if r["compiling"] is None else str(r["compiling"])
+        lines.append(f"{r['case']:52s} {r['median_s']:10.2f} {r['min_s']:8.2f} {r['runs']:4d} {target:>7s} "
+                     f"{r['met']:>4s} {comp:>9s}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> list[dict]:
+    """Run the benchmark, print its table and return the rows."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5, help="runs per case (median reported)")
+    parser.add_argument("--no-cold", action="store_true", help="skip the cold-cache run (it compiles for ~30 s)")
+    args = parser.parse_args(argv)
+    env = {k: v for k, v in os.environ.items() if k not in ("BONDSHIFT_CACHE_DIR", "BONDSHIFT_CACHE")}
+    env.update(MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
+    root = Path(tempfile.mkdtemp(prefix="bench-cli-"))
+    try:
+        rows = measure_help(args.runs, env, root)
+        rows += measure_simulate(args.runs, env, root, cold=not args.no_cold)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    print(f"bench_cli: {' '.join(_command())}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(report(rows))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""Start-up: ``--help`` loads no heavy module; the per-user compile cache, its environment variables and its
+``compiling ...`` line.  (The times themselves are measured in benchmarks/bench_cli.py, not here.)
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import pytest
+
+from codegen.compiled import cache_entry_problem, cache_root, check_path, compile_functions, default_cache_dir
+
+HEAVY = ("sympy", "casadi", "numpy", "matplotlib", "bondgraph", "bondshift.cycle", "bondshift.models", "dask")
+"""Modules that ``bondshift --help`` must not import (each costs from 0.1 s to 1.4 s)."""
+
+
+def _loaded_after(argv: list[str]) -> tuple[list[str], str]:
+    """The HEAVY modules loaded after ``bondshift ARGV`` in a fresh interpreter, and what it printed."""
+    code = ("import contextlib, io, json, sys\nfrom bondshift.cli import main\nbuf = io.StringIO()\n"
+            f"with contextlib.redirect_stdout(buf):\n    code = main({argv!r})\n"
+            f"print(json.dumps({{'code': code, 'out': buf.getvalue(), "
+            f"'loaded': [m for m in {list(HEAVY)!r} if m in sys.modules]}}))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads(r.stdout.strip().splitlines()[-1])
+    assert doc["code"] == 0
+    return doc["loaded"], doc["out"]
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["cycle", "--help"], ["derive", "--help"], ["sweep", "--help"]])
+def test_help_imports_no_heavy_module(argv):
+    loaded, out = _loaded_after(argv)
+    assert loaded == []
+    assert "Usage:" in out
+
+
+def test_cycle_help_names_every_built_in_profile():
+    from bondshift.cli import CYCLE_PROFILES
+    from bondshift.cycle import PROFILES
+
+    assert CYCLE_PROFILES == tuple(PROFILES)  # the static help text follows the profiles
+    _, out = _loaded_after(["cycle", "--help"])
+    assert f"Built-in pedal profile: {', '.join(PROFILES)} (default thesis)" in " ".join(out.split())
+
+
+# ------------------------------------------------------------------------------ where the cache is
+@pytest.fixture
+def clean_env(monkeypatch, tmp_path):
+    """No bondshift cache variable, and a home of its own (platformdirs reads XDG_CACHE_HOME on Linux)."""
+    monkeypatch.delenv("BONDSHIFT_CACHE_DIR", raising=False)
+    monkeypatch.delenv("BONDSHIFT_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg-cache"))
+    monkeypatch.chdir(tmp_path)
+    return monkeypatch
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="XDG_CACHE_HOME is the Linux cache folder")
+def test_default_cache_is_per_user_not_the_working_folder(clean_env, tmp_path):
+    assert cache_root() == tmp_path / "xdg-cache" / "bondshift"
+    assert default_cache_dir() == tmp_path / "xdg-cache" / "bondshift" / "compiled"
+    assert not (tmp_path / ".bondshift-cache").exists()
+
+
+def test_cache_dir_variable_moves_the_cache_and_wins_over_the_older_name(clean_env, tmp_path):
+    clean_env.setenv("BONDSHIFT_CACHE", str(tmp_path / "older"))
+    assert default_cache_dir() == tmp_path / "older"  # the older name alone: the compiled folder itself
+    clean_env.setenv("BONDSHIFT_CACHE_DIR", str(tmp_path / "moved"))
+    assert cache_root() == tmp_path / "moved"
+    assert default_cache_dir() == tmp_path / "moved" / "compiled"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def _functions(scale: float) -> list[ca.Function]:
+    x = ca.SX.sym("x")
+    return [ca.Function("startup_f", [x], [scale * x * x])]
+
+
+def test_first_build_says_compiling_on_a_terminal_then_loads_silently(clean_env, tmp_path):
+    clean_env.setenv("BONDSHIFT_CACHE_DIR", str(tmp_path / "cache"))
+    terminal = _Terminal()
+    clean_env.setattr(sys, "stderr", terminal)
+    first = compile_functions(_functions(3.0), name="startup")
+    assert not first.cached
+    assert terminal.getvalue().startswith("compiling startup ... (once; cached in ")
+    assert terminal.getvalue().count("\n") == 1
+    assert first.path.parent == tmp_path / "cache" / "compiled"
+    assert cache_entry_problem(first.path) is None and check_path(first.path).exists()  # sidecars kept
+    assert float(first["startup_f"](2.0)) == 12.0
+    again = compile_functions(_functions(3.0), name="startup")
+    assert again.cached and again.path == first.path
+    assert terminal.getvalue().count("\n") == 1  # nothing more: loaded from the cache
+
+
+def test_no_compiling_line_when_stderr_is_not_a_terminal(clean_env, tmp_path, caplog):
+    clean_env.setenv("BONDSHIFT_CACHE_DIR", str(tmp_path / "cache"))
+    pipe = io.StringIO()
+    clean_env.setattr(sys, "stderr", pipe)
+    with caplog.at_level("INFO", logger="codegen.compiled"):
+        lib = compile_functions(_functions(5.0), name="startup")
+    assert not lib.cached and pipe.getvalue() == ""
+    assert any(r.getMessage().startswith("compiling startup into ") for r in caplog.records)
+
+
+def test_a_command_compiles_into_the_moved_cache_not_the_working_folder(tmp_path):
+    """A process compiling from a new folder with BONDSHIFT_CACHE_DIR set: the library lands in that cache."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "BONDSHIFT_CACHE"}
+    env.update(BONDSHIFT_CACHE_DIR=str(tmp_path / "cache"), MPLBACKEND="Agg")
+    work = tmp_path / "work"
+    work.mkdir()
+    code = ("import sys\nfrom codegen.compiled import compile_functions\nimport casadi as ca\n"
+            "x = ca.SX.sym('x')\nlib = compile_functions([ca.Function('g', [x], [x + 1])], name='cmd')\n"
+            "print(lib.path)\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert Path(r.stdout.strip()).parent == tmp_path / "cache" / "compiled"
+    assert r.stderr == ""  # stderr is a pipe here: no compiling line
+    assert list(work.iterdir()) == []  # nothing left in the folder the user is in
