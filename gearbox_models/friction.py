@@ -36,6 +36,13 @@ derived model, and it breaks loose when the reaction exceeds ``static_capacity``
 :math:`|\\omega| < \\Delta\\omega` where the torque is the applied torque saturated at
 :math:`\\pm T_s`.
 
+In the hybrid plant (:class:`simulator.FrictionSpec.from_law`) every law locks and breaks
+loose: the plant integrates :meth:`~FrictionLaw.slipping_torque` (Karnopp: its slip branch)
+and locks an element when its slip falls to :attr:`~FrictionLaw.stick_band` (0 for Coulomb and
+Stribeck; the viscous band edge :math:`\\omega_0/2`, whose slip would otherwise only decay
+exponentially; Karnopp's :math:`\\Delta\\omega`, its stick band being the locked mode) with the
+locked reaction within :meth:`~FrictionLaw.static_capacity`.
+
 Defaults
 --------
 **[S]** public source, **[E]** engineering estimate (as in :mod:`gearbox_models.parameters`).
@@ -323,6 +330,24 @@ class FrictionLaw:
     def _torque(self, slip, capacity, applied, be: Backend):  # pragma: no cover - abstract
         raise NotImplementedError
 
+    @property
+    def stick_band(self) -> float:
+        """Slip speed [rad/s] below which a hybrid plant treats the element as stuck if it can hold.
+
+        0 for laws that reach zero slip in finite time (:class:`Coulomb`, :class:`Stribeck`):
+        the plant locks them at zero slip.  See :class:`CoulombViscous` and :class:`Karnopp`.
+        """
+        return 0.0
+
+    def slipping_torque(self, slip, capacity, *, backend: Backend | str = NUMPY):
+        """Torque [N m] of the element while it slips, the law a hybrid plant integrates.
+
+        Sticking is the plant's ``locked`` mode (lock-up at :attr:`stick_band`, break-loose
+        beyond :meth:`static_capacity`), so no applied torque is needed; for every law but
+        :class:`Karnopp` this is :meth:`torque`.
+        """
+        return self.torque(slip, capacity, backend=backend)
+
 
 @dataclass(frozen=True, kw_only=True)
 class Coulomb(FrictionLaw):
@@ -363,6 +388,17 @@ class CoulombViscous(FrictionLaw):
 
     def _torque(self, slip, capacity, applied, be):
         return capacity * be.clip(2 * slip / self.w0, -1, 1)
+
+    @property
+    def stick_band(self) -> float:
+        """:math:`\\omega_0/2` [rad/s], the edge of the viscous band.
+
+        Inside the band the slip only decays exponentially, it never reaches zero: a hybrid
+        plant locks the element when its slip falls to the band edge and the locked reaction is
+        within the static capacity (the band's remaining slip energy, :math:`\\tfrac12 J_{eff}
+        (\\omega_0/2)^2`, is dissipated by the lock-up).
+        """
+        return 0.5 * self.w0
 
 
 def _stribeck_magnitude(speed, capacity, law, be: Backend):
@@ -447,11 +483,33 @@ class Karnopp(FrictionLaw):
                 "friction law 'karnopp' needs the applied torque: call torque(slip, capacity, applied=...)"
             )
         speed = be.abs(slip)
-        excess = be.maximum(speed - self.dw, 0)
-        slipping = (_stribeck_magnitude(excess, capacity, self, be) + self.K_v * speed) * be.sign(slip)
+        slipping = self._slip_branch(slip, capacity, be)
         t_s = self.static_capacity(capacity)
         sticking = be.clip(applied, -t_s, t_s)
         return be.where(speed < self.dw, sticking, slipping)
+
+    @property
+    def stick_band(self) -> float:
+        """:math:`\\Delta\\omega` [rad/s]: the stick band is the hybrid plant's locked mode."""
+        return self.dw
+
+    def slipping_torque(self, slip, capacity, *, backend: Backend | str = NUMPY):
+        """The slip branch [N m], :math:`[T_c + (T_s - T_c)e^{-(\\max(|\\omega| - \\Delta\\omega, 0)/\\omega_s)^\\delta}
+        + K_v|\\omega|]\\,\\mathrm{sgn}(\\omega)`, for every slip.
+
+        Inside the band it is :math:`(T_s + K_v|\\omega|)\\,\\mathrm{sgn}\\,\\omega`, the
+        saturated value of the stick branch: what the element carries when it cannot stick
+        (a hybrid plant locks it in the band when the locked reaction is within :math:`T_s`).
+        """
+        be = _resolve_backend(backend)
+        if be is NUMPY:
+            slip, capacity = np.asarray(slip, dtype=float), np.asarray(capacity, dtype=float)
+        return be.finish(self._slip_branch(slip, capacity, be))
+
+    def _slip_branch(self, slip, capacity, be: Backend):
+        speed = be.abs(slip)
+        excess = be.maximum(speed - self.dw, 0)
+        return (_stribeck_magnitude(excess, capacity, self, be) + self.K_v * speed) * be.sign(slip)
 
 
 # ----------------------------------------------------------------------------- registry

@@ -14,7 +14,8 @@ functions of that mode (:mod:`codegen`), never from sympy at run time:
 * time is normalised: one integrator serves any step length :math:`h`.
 
 Guards, evaluated from the same functions: the slip :math:`\\sigma_e \\omega_e` of slipping
-elements (lock-up when it reaches zero) and :math:`|\\tau_e| - c^s_e` of locked elements
+elements (lock-up when it reaches zero, or the element's stick band
+:attr:`FrictionSpec.stick_band`) and :math:`|\\tau_e| - c^s_e` of locked elements
 (break-loose when the reaction exceeds the static capacity).
 """
 

@@ -191,6 +191,29 @@ def test_karnopp_needs_applied_torque():
         Karnopp().torque(1.0, 100.0)
 
 
+def test_karnopp_slipping_torque_is_the_slip_branch_and_the_saturated_stick_branch():
+    """What a hybrid plant integrates: the law outside the band, +-(T_s + K_v|w|) inside (sticking is a mode)."""
+    law = Karnopp()
+    cap = 400.0
+    t_s = law.static_capacity(cap)
+    outside = np.array([law.dw, 1.7, 30.0, -4.0])
+    np.testing.assert_allclose(law.slipping_torque(outside, cap), _numeric(law, outside, cap, 0.0), rtol=1e-14)
+    inside = np.array([0.2 * law.dw, -0.7 * law.dw])
+    expected = np.sign(inside) * (t_s + law.K_v * np.abs(inside))
+    np.testing.assert_allclose(law.slipping_torque(inside, cap), expected, rtol=1e-14)
+    expr = law.slipping_torque(sp.Symbol("w"), sp.Symbol("c"), backend=SYMPY)
+    assert float(expr.subs({"w": -0.2, "c": cap})) == pytest.approx(-(t_s + law.K_v * 0.2))
+
+
+@pytest.mark.parametrize(("law", "band"), [(Coulomb(), 0.0), (Stribeck(), 0.0), (CoulombViscous(w0=3.0), 1.5),
+                                           (Karnopp(dw=0.25), 0.25)], ids=IDS[:4])
+def test_stick_band_and_slipping_torque_of_every_law(law, band):
+    assert law.stick_band == band
+    slip = np.array([-5.0, -0.1, 0.3, 2.0, 50.0])
+    if not law.needs_applied:
+        np.testing.assert_array_equal(law.slipping_torque(slip, 300.0), law.torque(slip, 300.0))
+
+
 # ----------------------------------------------------------------------------- capacity
 
 
