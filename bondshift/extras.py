@@ -18,6 +18,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "missing_modules", "require_extra"]
 EXTRAS: dict[str, tuple[str, ...]] = {
     "sweep": ("dask", "distributed", "pyarrow", "pandas"),
     "notebooks": ("jupytext", "nbclient", "ipykernel"),
+    "export": ("fmpy",),
 }
 """Extra name -> the import names it provides (as declared in pyproject.toml)."""
 

@@ -23,7 +23,7 @@ from bondshift.extras import EXTRAS, MissingExtraError, missing_modules, require
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
-PACKAGES = ("bondgraph", "gearbox_models", "codegen", "controllers", "simulator", "bondshift")
+PACKAGES = ("bondgraph", "gearbox_models", "codegen", "controllers", "simulator", "bondshift", "export")
 
 
 def _requirement_names(requirements: list[str]) -> set[str]:
@@ -71,7 +71,8 @@ def test_heavy_dependencies_are_extras_kept_in_dev():
     for extra, modules in EXTRAS.items():
         assert not core & set(modules), f"{extra} modules are core dependencies"
         assert set(modules) <= _requirement_names(extras[extra])
-    assert "bondshift[sweep,notebooks]" in extras["dev"]
+    (itself,) = [r for r in extras["dev"] if r.startswith("bondshift[")]  # dev installs every extra
+    assert set(itself.removeprefix("bondshift[").removesuffix("]").split(",")) >= set(EXTRAS)
     assert {"tomli-w", "platformdirs"} <= core
 
 
