@@ -117,3 +117,55 @@ def fmu_command(
     fns = target.functions
     typer.echo(f"wrote {path} ({target.identifier}: {fns.n_states} states, {fns.n_inputs} inputs, "
                f"{fns.n_outputs} outputs, {fns.n_parameters} parameters)")
+
+
+@export_app.command("mat")
+def mat_command(
+    model: Annotated[str, _MODEL],
+    out: Annotated[Path, typer.Option("-o", "--out", help="The .mat file to write.")],
+    mode: Annotated[list[str] | None, _MODE] = None,
+    param: Annotated[list[str] | None, _PARAM] = None,
+    output: Annotated[list[str] | None, _OUTPUT] = None,
+    dt: Annotated[float | None, typer.Option("--dt", help="Also write the zero-order hold Ad, Bd at this "
+                                                          "sample time [s].")] = None,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Write a linear mode as a MATLAB .mat file: A, B, C, D (and Ad, Bd, dt), names, units.
+
+    Example: ``bondshift export mat seven-speed --mode Cl2=locked --dt 0.01 -o speed_phase.mat``
+    """
+    from export.atomic import check_target
+    from export.matfile import export_mat
+
+    check_target(out, force)
+    target = resolve_target(model, mode, param, output, None)
+    path = export_mat(target, out, dt=dt, force=force)
+    fns = target.functions
+    typer.echo(f"wrote {path} (A {fns.n_states}x{fns.n_states}, B {fns.n_states}x{fns.n_inputs}, "
+               f"C {fns.n_outputs}x{fns.n_states}{'' if dt is None else f', Ad, Bd at dt = {dt} s'})")
+
+
+@export_app.command("c")
+def c_command(
+    model: Annotated[str, _MODEL],
+    out: Annotated[Path, typer.Option("-o", "--out", help="The folder to write (<id>.h, <id>.c and the "
+                                                          "CasADi-generated C).")],
+    mode: Annotated[list[str] | None, _MODE] = None,
+    param: Annotated[list[str] | None, _PARAM] = None,
+    output: Annotated[list[str] | None, _OUTPUT] = None,
+    identifier: Annotated[str | None, _ID] = None,
+    symbolic: Annotated[bool, _SYMBOLIC] = False,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Write the C of a mode's dynamics, outputs and Jacobian with a header a C or Simulink user can call.
+
+    Example: ``bondshift export c seven-speed --mode Cl2=locked -o speed_phase/ --id speed_phase``
+    """
+    from export.atomic import check_target
+    from export.c_api import export_c
+
+    check_target(out, force, folder=True)
+    target = resolve_target(model, mode, param, output, _identifier(identifier, out), symbolic)
+    folder = export_c(target, out, force=force)
+    typer.echo(f"wrote {folder}/{target.identifier}.h and .c (+ {target.identifier}_casadi.h/.c): "
+               f"{target.identifier}_xdot, {target.identifier}_y, {target.identifier}_jac")

@@ -8,6 +8,7 @@
 See ``docs/export.md`` for what the artefacts cover.
 """
 
+from .c_api import export_c
 from .errors import (
     ExportError,
     InvalidIdentifierError,
@@ -17,6 +18,7 @@ from .errors import (
     UnboundParameterError,
 )
 from .fmu import export_fmu
+from .matfile import export_mat
 from .naming import c_identifier
 from .target import ExportTarget, default_outputs, export_target, gearbox_target
 
@@ -30,7 +32,9 @@ __all__ = [
     "UnboundParameterError",
     "c_identifier",
     "default_outputs",
+    "export_c",
     "export_fmu",
+    "export_mat",
     "export_target",
     "gearbox_target",
 ]
