@@ -76,6 +76,7 @@ from controllers.shift_control import (
     PIDSpeedLaw,
     ShiftController,
     SignalNames,
+    SpeedPhaseShift,
     TrajectoryPIDLaw,
 )
 from controllers.strategy import plan_shift
@@ -266,12 +267,13 @@ def mimo_trajectory(scenario: ShiftScenario, plan, duration: float, settings: PI
     """
     return OutputTorquePath(plan, trajectory or MIMO_TRAJECTORY, max_engine_torque=full_load_limit(scenario),
                             max_cut_fraction=settings.max_cut_fraction, hold_margin=settings.hold_margin,
-                            speed_time=float(duration), inversion=_model_inversion(scenario.params))
+                            speed_time=float(duration),
+                            inversion=_model_inversion(scenario.params, SpeedPhaseShift.of(plan)))
 
 
 @cache
-def _model_inversion(params) -> ModelInversion:
-    return ModelInversion(params)
+def _model_inversion(params, shift) -> ModelInversion:
+    return ModelInversion(params, shift)
 
 
 # ============================================================================== evaluation

@@ -111,6 +111,7 @@ __all__ = [
     "ShiftSignals",
     "SignalNames",
     "SpeedPhaseLaw",
+    "SpeedPhaseShift",
     "SpeedRequest",
     "TrajectoryPIDLaw",
     "speed_phase_model",
@@ -262,22 +263,24 @@ class MPCTuning:
             if not isinstance(getattr(self, name), bool):
                 raise ShiftControlError(f"MPC tuning {name} must be True or False, found {getattr(self, name)!r}")
 
-    def settings(self, mimo: bool) -> MPCSettings:
+    def settings(self, mimo: bool, clutch_mv: str = "dtau_Cl1") -> MPCSettings:
         """The :class:`~controllers.mpc.MPCSettings` of :func:`speed_phase_model` (MVs are corrections).
 
         The MV targets are 0 (the feedforward itself); the MV bounds are set per sample by
         :class:`MPCSpeedLaw` (the correction keeps the request within ``[0, T_max]`` and
-        the engine torque within ``[(1 - c_max) T_in, T_in]``).
+        the engine torque within ``[(1 - c_max) T_in, T_in]``).  ``clutch_mv`` names the
+        clutch's MV (``dtau_<oncoming>``, :func:`speed_phase_model`).
         """
         blocks = self.blocks if self.geometric_blocks else None
+        w_in, w_out = _OUTPUT_NAMES
         if mimo:
             return MPCSettings(
-                Np=self.Np, Nc=self.Nc, blocks=blocks, q={"w_R3": self.q, "w_R2": self.q_output},
-                y_scale=self.y_scale, r={"dtau_Cl1": self.r_clutch, "dtau_in": self.r_engine},
-                r_du={"dtau_Cl1": self.r_du_clutch, "dtau_in": self.r_du_engine}, u_scale=self.u_scale,
-                du_max={"dtau_Cl1": self.du_max_clutch, "dtau_in": self.du_max_engine})
+                Np=self.Np, Nc=self.Nc, blocks=blocks, q={w_in: self.q, w_out: self.q_output},
+                y_scale=self.y_scale, r={clutch_mv: self.r_clutch, "dtau_in": self.r_engine},
+                r_du={clutch_mv: self.r_du_clutch, "dtau_in": self.r_du_engine}, u_scale=self.u_scale,
+                du_max={clutch_mv: self.du_max_clutch, "dtau_in": self.du_max_engine})
         return MPCSettings(
-            Np=self.Np, Nc=self.Nc, blocks=blocks, q={"w_R3": self.q}, y_scale=self.y_scale,
+            Np=self.Np, Nc=self.Nc, blocks=blocks, q={w_in: self.q}, y_scale=self.y_scale,
             r=self.r_clutch, r_du=self.r_du_clutch, u_scale=self.u_scale, du_max=self.du_max_clutch)
 
     @property
@@ -585,7 +588,28 @@ def _speed_pid(plan: ShiftPlan, gains: PIDGains, dt: float, duration: float, cap
 
 # ============================================================================== MPC law
 _OUTPUT_NAMES = ("w_R3", "w_R2")
-"""The prediction model's outputs: input and output speed (named as in the thesis' 7-speed)."""
+"""The prediction model's outputs: input and output speed (named as in the thesis' 7-speed, whatever the gearbox)."""
+
+
+class SpeedPhaseShift(NamedTuple):
+    """The elements of a single-swap shift the prediction model and the inversion are derived for."""
+
+    staying: tuple[str, ...]
+    offgoing: str
+    oncoming: str
+
+    @classmethod
+    def of(cls, plan) -> SpeedPhaseShift:
+        """The shift of a :class:`~controllers.strategy.ShiftPlan`."""
+        return cls(tuple(sorted(plan.staying)), plan.offgoing, plan.oncoming)
+
+
+def _default_shift(params) -> SpeedPhaseShift:
+    """The 3 -> 4 shift of the powertrain's gearbox (the thesis' case with the seven-speed)."""
+    from gearbox_models.shift_table import shift_elements_of_shift
+
+    off, on, stay = shift_elements_of_shift("3", "4", params.gearbox)
+    return SpeedPhaseShift(tuple(sorted(stay)), off, on)
 
 
 def _gearbox_inputs(gb) -> tuple[str, ...]:
@@ -593,9 +617,8 @@ def _gearbox_inputs(gb) -> tuple[str, ...]:
 
 
 @cache
-def _gearbox_functions(params, locked: tuple[str, ...] = ("Cl2",)):
-    """Generated functions of a gearbox mode (default the 3->4 speed phase: Cl2 locked), engine side lumped
-    into the input member."""
+def _gearbox_functions(params, locked: tuple[str, ...]):
+    """Generated functions of a gearbox mode (``locked`` elements), engine side lumped into the input member."""
     from dataclasses import replace
 
     from codegen import make_functions
@@ -606,7 +629,7 @@ def _gearbox_functions(params, locked: tuple[str, ...] = ("Cl2",)):
     graph = replace(gb, inertias=tuple(inertias.items())).bond_graph()
     outputs = dict(zip(_OUTPUT_NAMES, (f"f({gb.inertia_element(gb.input)})", f"f({gb.inertia_element(gb.output)})"),
                        strict=True))
-    name = "speed_phase_34" if locked == ("Cl2",) else "mode_" + "_".join(locked)
+    name = "_".join(("".join(c if c.isalnum() else "_" for c in gb.name), "mode", *locked))
     return make_functions(graph.derive({e: "locked" for e in locked}), outputs, parameters={}, jacobians=False,
                           inputs=list(_gearbox_inputs(gb)), name=name)
 
@@ -631,16 +654,17 @@ class ModelInversion:
     gearbox member (the decelerating planetary members load the output in the speed phase).
     """
 
-    def __init__(self, params=None):
+    def __init__(self, params=None, shift: SpeedPhaseShift | None = None):
         from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
         params = DEFAULT_POWERTRAIN if params is None else params
+        shift = _default_shift(params) if shift is None else shift
         names = _gearbox_inputs(params.gearbox)
-        i1, iout, iin = (names.index(n) for n in ("tau_Cl1", "tau_out", "tau_in"))
-        _, B, C, _ = _gearbox_functions(params, ("Cl2", "Cl3")).continuous()
+        i1, iout, iin = (names.index(n) for n in (f"tau_{shift.oncoming}", "tau_out", "tau_in"))
+        _, B, C, _ = _gearbox_functions(params, tuple(sorted((*shift.staying, shift.offgoing)))).continuous()
         row = (C @ B)[1]
         self._torque = (row[i1], row[iout], row[iin])
-        _, B, C, _ = _gearbox_functions(params).continuous()
+        _, B, C, _ = _gearbox_functions(params, shift.staying).continuous()
         CB = C @ B
         self._M = np.array([[CB[0, i1], CB[0, iin]], [CB[1, i1], CB[1, iin]]])
         self._Minv = np.linalg.inv(self._M)
@@ -660,7 +684,8 @@ class ModelInversion:
         return Mi[0, 0] * rhs0 + Mi[0, 1] * rhs1, Mi[1, 0] * rhs0 + Mi[1, 1] * rhs1
 
 
-def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuator=None) -> LinearPredictionModel:
+def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuator=None,
+                      shift: SpeedPhaseShift | None = None) -> LinearPredictionModel:
     """The MPC's prediction model of the 3 -> 4 speed phase (cached per powertrain, dt, MVs and actuator).
 
     The gearbox alone (:func:`gearbox_models.seven_speed.seven_speed` with ``params``'
@@ -698,35 +723,40 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
     params = DEFAULT_POWERTRAIN if params is None else params
+    shift = _default_shift(params) if shift is None else shift
     if actuator is None:
-        return _speed_phase_model(params, float(dt), bool(mimo), params.gearbox.pack("Cl1"), DEFAULT_ACTUATOR)
-    return _speed_phase_model(params, float(dt), bool(mimo), actuator.clutch, actuator.parameters)
+        return _speed_phase_model(params, float(dt), bool(mimo), params.gearbox.pack(shift.oncoming),
+                                  DEFAULT_ACTUATOR, shift)
+    return _speed_phase_model(params, float(dt), bool(mimo), actuator.clutch, actuator.parameters, shift)
 
 
 @lru_cache(maxsize=32)
-def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters) -> LinearPredictionModel:
+def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters, shift: SpeedPhaseShift):
     """:func:`speed_phase_model`, cached on what it depends on: the powertrain, ``dt``, ``mimo`` and the
     actuator's pack and parameters (a fresh actuator object per call used to miss the cache every time)."""
     from gearbox_models.actuator import HydraulicActuator
 
     actuator = HydraulicActuator(clutch=clutch, parameters=parameters)
+    on, md = f"tau_{shift.oncoming}", model_disturbances(shift)
     base = LinearPredictionModel.from_mode_functions(
-        _gearbox_functions(params), dt, mv=["tau_Cl1"], md=list(MODEL_MD), outputs=list(_OUTPUT_NAMES),
-        actuators={"tau_Cl1": actuator}, disturbance="auto")
+        _gearbox_functions(params, shift.staying), dt, mv=[on], md=list(md), outputs=list(_OUTPUT_NAMES),
+        actuators={on: actuator}, disturbance="auto")
     B_md = np.hstack([base.B_md, base.B])
     D_md = np.hstack([base.D_md, np.zeros((base.C.shape[0], 1))])
-    B, mv, acts = base.B, ("dtau_Cl1",), base.actuators
+    B, mv, acts = base.B, (f"d{on}",), base.actuators
     if mimo:
-        B = np.hstack([B, base.B_md[:, [MODEL_MD.index("tau_in")]]])
-        mv, acts = ("dtau_Cl1", "dtau_in"), (*acts, None)
+        B = np.hstack([B, base.B_md[:, [md.index("tau_in")]]])
+        mv, acts = (f"d{on}", "dtau_in"), (*acts, None)
     return LinearPredictionModel(A=base.A, B=B, B_md=B_md, C=base.C, D_md=D_md, dt=base.dt,
                                  state_names=base.state_names, mv_names=mv,
-                                 md_names=(*base.md_names, "ff(tau_Cl1)"), output_names=base.output_names,
+                                 md_names=(*base.md_names, f"ff({on})"), output_names=base.output_names,
                                  actuators=acts, disturbance="auto")
 
 
-MODEL_MD = ("tau_Cl3", "tau_in", "tau_out")
-"""Measured disturbances of :func:`speed_phase_model` before the feedforward capacity ``ff(tau_Cl1)``."""
+def model_disturbances(shift: SpeedPhaseShift) -> tuple[str, str, str]:
+    """Measured disturbances of :func:`speed_phase_model` before the feedforward capacity ``ff(tau_<oncoming>)``:
+    the offgoing element's torque, the engine torque and the output load."""
+    return (f"tau_{shift.offgoing}", "tau_in", "tau_out")
 
 
 def start_trajectory(pid: SpeedPhasePID, trajectory: OutputTorquePath, t: float, drive: float,
@@ -858,8 +888,8 @@ class MPCSpeedLaw:
         if trajectory is not None and not (mimo and isinstance(trajectory, OutputTorquePath)):
             raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
                                     f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
-        if (plan.gearbox, plan.from_gear, plan.to_gear, plan.shift_type.value) != ("seven-speed", "3", "4", "POUS"):
-            raise ShiftControlError(f"the MPC's prediction model is the 3->4 speed phase of the seven-speed (POUS); "
+        if plan.shift_type.value != "POUS":
+            raise ShiftControlError(f"the MPC's prediction model is the speed phase of a power-on upshift (POUS); "
                                     f"found the {plan.shift_type.value} {plan.from_gear}->{plan.to_gear} of "
                                     f"{plan.gearbox} (use ramp or pid for it)")
         if tuning is None:
@@ -878,8 +908,9 @@ class MPCSpeedLaw:
             from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
             actuator = HydraulicActuator(clutch=(params or DEFAULT_POWERTRAIN).gearbox.pack(plan.oncoming))
-        self.model = speed_phase_model(params, self.dt, self.mimo, actuator)
-        self.mpc = LinearMPC(self.model, tuning.settings(self.mimo), solver=solver, fallback_solver=fallback_solver)
+        self.model = speed_phase_model(params, self.dt, self.mimo, actuator, SpeedPhaseShift.of(plan))
+        self.mpc = LinearMPC(self.model, tuning.settings(self.mimo, self.model.mv_names[0]), solver=solver,
+                             fallback_solver=fallback_solver)
         obs = DisturbanceObserver(self.model, process_noise=tuning.process_noise,
                                   disturbance_noise=tuning.disturbance_noise,
                                   measurement_noise=tuning.measurement_noise)

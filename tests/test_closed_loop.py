@@ -214,8 +214,8 @@ def test_bad_set_ups():
     law = PIDSpeedLaw(plan_for(ShiftScenario()), 0.4)
     with pytest.raises(ShiftControlError, match="power-on upshifts"):
         ShiftController(downshift, law)
-    with pytest.raises(ShiftControlError, match="3->4 speed phase"):
-        MPCSpeedLaw(plan_shift("2", "3", 250.0, 150.0), 0.4)
+    with pytest.raises(ShiftControlError, match=r"the speed phase of a power-on upshift \(POUS\); found the PODS 4->3"):
+        MPCSpeedLaw(downshift, 0.4)
     with pytest.raises(ShiftControlError, match="Nc = 5 exceeds Np = 3"):
         MPCTuning(Np=3, Nc=5)
     with pytest.raises(ShiftControlError, match="r_clutch must be non-negative"):

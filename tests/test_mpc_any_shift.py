@@ -1,0 +1,37 @@
+"""The MPCs' prediction model and inversion derived for any power-on upshift of any gearbox (issue 13, item 1).
+
+No per-shift code: the speed-phase mode (staying elements locked) and the torque-phase mode (the old
+gear) come from the gearbox's table; the tunings are the 3 -> 4 ones.  Measured (2500 rpm, 200 N m):
+the MIMO MPC completes these shifts with less clutch heat than the PID and no constraint violation.
+"""
+
+import pytest
+
+from bondshift.compare import compare
+from bondshift.scenarios import ShiftScenario
+from controllers.shift_control import SpeedPhaseShift, model_disturbances, speed_phase_model
+
+
+@pytest.mark.parametrize(("gearbox", "a", "b"), [("seven-speed", "2", "3"), ("zf-8hp70", "4", "5")])
+def test_mimo_mpc_on_another_upshift(gearbox, a, b):
+    scenario = ShiftScenario(from_gear=a, to_gear=b, engine_speed_rpm=2500.0, engine_torque=200.0, gearbox=gearbox)
+    runs = compare(scenario, ["pid", "mimo_mpc"], None).runs
+    pid, mimo = runs["pid"].metrics, runs["mimo_mpc"].metrics
+    assert pid["completed"] and mimo["completed"]
+    assert mimo["constraint_violations"] == 0 and mimo["solver_failures"] == 0
+    assert mimo["clutch_energy_J"] < pid["clutch_energy_J"]
+
+
+def test_the_prediction_model_follows_the_shift():
+    from dataclasses import replace
+
+    from gearbox_models.gearboxes import load_gearbox
+    from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
+
+    params = replace(DEFAULT_POWERTRAIN, gearbox=load_gearbox("zf-8hp70"))
+    shift = SpeedPhaseShift(("B", "E"), "C", "D")  # 3 -> 4 of the 8HP
+    m = speed_phase_model(params, 0.01, True, shift=shift)
+    assert m.mv_names == ("dtau_D", "dtau_in")
+    assert m.md_names == (*model_disturbances(shift), "ff(tau_D)") == ("tau_C", "tau_in", "tau_out", "ff(tau_D)")
+    assert m.state_names == ("w_C2", "w_C4")  # input and output member: the 2-DOF speed phase
+    assert m.B[0, 0] < 0 < m.B[0, 1]  # the oncoming clutch decelerates the input, the engine accelerates it
