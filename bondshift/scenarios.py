@@ -294,17 +294,19 @@ def shift_actuator_parameters(scenario: ShiftScenario) -> ActuatorParameters:
 
 
 def output_speed_signal(gearbox) -> str:
-    """The powertrain signal of the gearbox output speed [rad/s]: the flow of its output member's inertia.
+    """The gearbox output speed signal of the powertrain (:func:`gearbox_models.powertrain.output_speed_signal`).
 
     Raises
     ------
     ScenarioError
-        When the output member has no inertia (massless): give it one to measure its speed.
+        When the output member has no inertia.
     """
-    if not gearbox.has_inertia(gearbox.output):
-        raise ScenarioError(f"the output member {gearbox.output!r} of {gearbox.name} is massless; the controllers "
-                            "measure its speed through its inertia: give it one")
-    return f"f({GEARBOX_PREFIX}{gearbox.inertia_element(gearbox.output)})"
+    from gearbox_models.powertrain import output_speed_signal as signal
+
+    try:
+        return signal(gearbox)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def _locked_elements(gear: str, gearbox) -> frozenset[str]:

@@ -54,7 +54,7 @@ head to head is in ``docs/experiments.md``.
 Measurements used (names as in :class:`~simulator.Measurement`; defaults are those of the
 full powertrain of :mod:`bondshift.scenarios`): the oncoming and offgoing elements'
 slip ``f(..)``, torque ``e(..)`` and capacity ``cap(..)``; the input-shaft speed
-``f(turbine)``; the gearbox output speed ``f(gearbox.rav.I_R2)``; the engine torque
+``f(turbine)``; the gearbox output speed (its output member's inertia, e.g. ``f(gearbox.rav.I_R2)``); the engine torque
 ``e(engine_torque)`` (after the cut: the controller adds its own last cut back to get the
 input torque before the cut); the half-shaft torque
 ``e(halfshaft_spring) + e(halfshaft_damper)`` divided by the final-drive ratio as the
@@ -75,7 +75,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache, lru_cache
 from typing import NamedTuple, Protocol
 
@@ -405,6 +405,12 @@ def step_time_stats(times_s: Sequence[float]) -> tuple[float, float]:
 
 
 # ============================================================================== signals
+def _default_output_speed() -> str:
+    from gearbox_models.powertrain import output_speed_signal
+
+    return output_speed_signal(None)
+
+
 @dataclass(frozen=True)
 class SignalNames:
     """Measurement names the controllers read (defaults: the full powertrain of :mod:`bondshift.scenarios`).
@@ -424,7 +430,7 @@ class SignalNames:
     """
 
     input_speed: str = "f(turbine)"
-    output_speed: str = "f(gearbox.rav.I_R2)"
+    output_speed: str = field(default_factory=_default_output_speed)
     engine_torque: str = "e(engine_torque)"
     output_torque: tuple[str, ...] = ("e(halfshaft_spring)", "e(halfshaft_damper)")
     output_torque_scale: float = 1.0 / 3.2

@@ -140,6 +140,7 @@ __all__ = [
     "engine_torque_map",
     "full_load_torque",
     "gear_mode",
+    "output_speed_signal",
     "pedal_for_torque",
     "piecewise_linear",
     "powertrain",
@@ -441,6 +442,21 @@ def powertrain(params: PowertrainParameters = DEFAULT_POWERTRAIN, *, lockup_defa
 @lru_cache(maxsize=8)
 def _cached_powertrain(params: PowertrainParameters, lockup_default: str) -> BondGraph:
     return powertrain(params, lockup_default=lockup_default)
+
+
+def output_speed_signal(gearbox: Gearbox | None = None) -> str:
+    """The powertrain's signal of the gearbox output speed [rad/s]: ``f(gearbox.<output inertia>)``.
+
+    Raises
+    ------
+    ValueError
+        When the output member is massless (it has no inertia whose flow is its speed).
+    """
+    gb = as_gearbox(gearbox)
+    if not gb.has_inertia(gb.output):
+        raise ValueError(f"the output member {gb.output!r} of {gb.name} is massless; the controllers measure its "
+                         "speed through its inertia: give it one")
+    return f"f({GEARBOX}.{gb.inertia_element(gb.output)})"
 
 
 # --- modes -------------------------------------------------------------------------------------
