@@ -52,6 +52,7 @@ __all__ = [
     "brake",
     "clutch",
     "double_pinion_set",
+    "gear_set",
     "ravigneaux_set",
     "simple_set",
 ]
@@ -73,7 +74,7 @@ Ratios: simple and double-pinion :math:`h = z_r/z_s`; Ravigneaux :math:`h_1 = z_
 
 
 class GearboxError(ValueError):
-    """A gearbox description is invalid; :attr:`problems` lists every problem found."""
+    """A gearbox description is invalid; ``problems`` lists every problem found."""
 
     def __init__(self, problems: Iterable[str], subject: str = ""):
         self.problems = list(problems)
@@ -210,6 +211,18 @@ def _ratios_from_teeth(kind: str, z: Mapping[str, int]) -> list[sp.Expr]:
     if kind == "ravigneaux":
         return [sp.Rational(z["sun1"], z["sun2"]), sp.Rational(z["ring"], z["sun2"])]
     return [sp.Rational(z["ring"], z["sun"])]
+
+
+def gear_set(kind: str, name: str, members: Mapping[str, str], *, teeth: Mapping[str, int] | None = None,
+             ratios: Mapping[str, object] | None = None, symbols: Mapping[str, str] | None = None) -> GearSet:
+    """A set of any kind of :data:`SET_KINDS`: ``members`` maps its ports to member names.
+
+    ``teeth`` (names of the kind's ``teeth``) or ``ratios`` (its ``ratios``), or neither for
+    symbols; ``symbols`` renames the ratio symbols (default ``<ratio>_<name>``).
+    """
+    if kind not in SET_KINDS:
+        raise GearboxError([f"set {name!r}: kind {kind!r} is not one of {list(SET_KINDS)}"])
+    return _make_set(kind, name, members, teeth, ratios, symbols)
 
 
 def simple_set(name: str, *, sun: str, ring: str, carrier: str, teeth: Mapping[str, int] | None = None,

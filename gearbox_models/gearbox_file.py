@@ -58,10 +58,8 @@ from .gearbox import (
     GearboxError,
     brake,
     clutch,
-    double_pinion_set,
+    gear_set,
     inertia_pairs,
-    ravigneaux_set,
-    simple_set,
     table_pairs,
 )
 from .parameters import ClutchPack
@@ -176,12 +174,16 @@ class _Reader:
         return self.number(value, key)
 
 
-def _sets(r: _Reader, doc: Mapping) -> tuple:
-    raw = doc.get("sets")
+def _entries(r: _Reader, doc: Mapping, key: str, what: str) -> list:
+    raw = doc.get(key)
     if not isinstance(raw, list) or not raw:
-        r.fail("sets", f"expected a non-empty list of gear sets, found {raw!r}")
+        r.fail(key, f"expected a non-empty list of {what}, found {raw!r}")
+    return raw
+
+
+def _sets(r: _Reader, doc: Mapping) -> tuple:
     out = []
-    for i, s in enumerate(raw):
+    for i, s in enumerate(_entries(r, doc, "sets", "gear sets")):
         key = f"sets[{i}]"
         kind = r.string(r.mapping(s, key).get("kind"), f"{key}.kind")
         if kind not in SET_KINDS:
@@ -198,26 +200,15 @@ def _sets(r: _Reader, doc: Mapping) -> tuple:
             t = r.mapping(s["ratios"], f"{key}.ratios", set(SET_KINDS[kind]["ratios"]))
             ratios = {k: r.ratio(v, f"{key}.ratios.{k}") for k, v in t.items()}
         try:
-            out.append(_make_set(kind, name, members, teeth, ratios))
+            out.append(gear_set(kind, name, members, teeth=teeth, ratios=ratios))
         except GearboxError as exc:
             r.fail(key, "; ".join(exc.problems))
     return tuple(out)
 
 
-def _make_set(kind: str, name: str, members: Mapping[str, str], teeth, ratios):
-    if kind == "ravigneaux":
-        ratios = ratios or {}
-        return ravigneaux_set(name, **members, teeth=teeth, h1=ratios.get("h1"), h2=ratios.get("h2"))
-    factory = simple_set if kind == "simple" else double_pinion_set
-    return factory(name, **members, teeth=teeth, h=(ratios or {}).get("h"))
-
-
 def _elements(r: _Reader, doc: Mapping) -> tuple:
-    raw = doc.get("elements")
-    if not isinstance(raw, list) or not raw:
-        r.fail("elements", f"expected a non-empty list of shift elements, found {raw!r}")
     out = []
-    for i, e in enumerate(raw):
+    for i, e in enumerate(_entries(r, doc, "elements", "shift elements")):
         key = f"elements[{i}]"
         r.mapping(e, key, _ELEMENT)
         name = r.string(e.get("name"), f"{key}.name")
