@@ -20,7 +20,7 @@ from .parameters import DEFAULT_GEARBOX, GearboxParameters
 from .quoted import QUOTED_RATIOS
 from .shift_table import analyse_gear
 
-__all__ = ["gearbox_report", "gearbox_summary", "seven_speed_report", "seven_speed_summary"]
+__all__ = ["gearbox_report", "gearbox_summary", "seven_speed_report", "seven_speed_summary", "thesis_comparison"]
 
 
 def _model_and_slip_map(gearbox: Gearbox, locked: Iterable[str]):
@@ -139,7 +139,73 @@ def seven_speed_report(*, latex: bool = False, as_json: bool = False,
 
     gb = seven_speed_gearbox(params)
     derived = _model_and_slip_map(gb, ())
-    text = gearbox_report(gb, latex=latex, as_json=as_json, summary=seven_speed_summary(params, derived))
+    summary = seven_speed_summary(params, derived)
+    summary["thesis_comparison"] = comparison = thesis_comparison(*derived)
+    text = gearbox_report(gb, latex=latex, as_json=as_json, summary=summary)
     if as_json:
         return text
-    return text + "\n  (6th and R cannot meet the quoted values together with the others: the kinematics force them)"
+    text += "\n  (6th and R cannot meet the quoted values together with the others: the kinematics force them)"
+    return text + "\n" + "\n".join(_thesis_lines(comparison))
+
+
+def _entry_differences(expected: sp.MatrixBase, got: sp.MatrixBase, by_name: Mapping[str, sp.Symbol]) -> list:
+    """``None`` where ``sympy.simplify(expected - got) == 0``, else that difference as text; row by row."""
+    ref = expected.xreplace({s: by_name.get(s.name, s) for s in expected.free_symbols})
+    rows = []
+    for i in range(ref.rows):
+        diffs = [sp.simplify(ref[i, j] - got[i, j]) for j in range(ref.cols)]
+        rows.append([None if d == 0 else sp.sstr(d) for d in diffs])
+    return rows
+
+
+def thesis_comparison(model, U: sp.MatrixBase) -> dict:
+    """The derived A, B, U of the 7-speed (every element slipping) against the thesis' published matrices.
+
+    Parameters
+    ----------
+    model
+        The derived model of the mode with every shift element slipping (states, inputs, mass
+        and input matrices).
+    U
+        Its speed map (rows :data:`~gearbox_models.thesis_reference.THESIS_U_ROWS`).
+
+    Returns
+    -------
+    dict
+        ``source``; ``row_names`` (matrix -> the names of its rows); ``order_matches`` (states and
+        inputs in the thesis' order: only then are the entries compared); ``matrices``: name -> rows
+        of entries, ``None`` where equal, else the difference *thesis - derived* as text; ``equal``:
+        every entry equal.  The thesis' side is :mod:`gearbox_models.thesis_reference` with its
+        symbols matched to the model's by name.
+    """
+    from . import thesis_reference as ref
+
+    order = (tuple(map(str, model.states)) == ref.THESIS_STATES and tuple(map(str, model.inputs)) == ref.THESIS_INPUTS
+             and U.shape == ref.THESIS_U.shape)
+    states = list(ref.THESIS_STATES)  # row i of A and B: the equation of state i
+    out = {"source": ref.SOURCE, "order_matches": order, "row_names": {"A": states, "B": states,
+           "U": list(ref.THESIS_U_ROWS)}, "matrices": {}, "equal": False}
+    if not order:
+        return out
+    got = {"A": model.mass_matrix, "B": model.input_matrix, "U": U}
+    expected = {"A": ref.THESIS_A, "B": ref.THESIS_B, "U": ref.THESIS_U}
+    by_name = {s.name: s for m in got.values() for s in m.free_symbols}
+    out["matrices"] = {k: _entry_differences(expected[k], got[k], by_name) for k in expected}
+    out["equal"] = all(d is None for rows in out["matrices"].values() for row in rows for d in row)
+    return out
+
+
+def _thesis_lines(comparison: dict) -> list[str]:
+    """The comparison section of the report: one line per matrix row, ``equal`` or the difference per entry."""
+    lines = [f"comparison with the thesis' matrices ({comparison['source']}), entry by entry, thesis - derived:"]
+    if not comparison["order_matches"]:
+        return [*lines, "  the states or inputs are not in the thesis' order: the entries are not compared"]
+    for name, rows in comparison["matrices"].items():
+        n = sum(len(r) for r in rows)
+        same = sum(d is None for r in rows for d in r)
+        lines.append(f"  {name}: " + (f"all {n} entries equal" if same == n else f"{n - same} of {n} entries differ"))
+        lines += [f"    {label:6s} [" + ", ".join("equal" if d is None else d for d in r) + "]"
+                  for label, r in zip(comparison["row_names"][name], rows, strict=True)]
+    lines.append("  A, B and U equal the thesis'" if comparison["equal"] else "  the derived matrices differ from the "
+                 "thesis' where shown")
+    return lines
