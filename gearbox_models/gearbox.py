@@ -466,11 +466,13 @@ class Gearbox:
                  "counts or ratios for every set and an inertia for every member)"], self.name)
 
     def symbolic(self) -> Gearbox:
-        """The same topology with every ratio and inertia left as its symbol (for derivations)."""
+        """The same topology with every ratio and inertia left as its symbol (for derivations; built once)."""
         from dataclasses import replace
 
-        sets = tuple(replace(s, ratio_values=(None,) * len(s.ratio_values), teeth=()) for s in self.sets)
-        return replace(self, name=self.name, sets=sets, inertias=())
+        if "_symbolic" not in self.__dict__:  # memoised beside the (frozen) fields: not part of the value
+            sets = tuple(replace(s, ratio_values=(None,) * len(s.ratio_values), teeth=()) for s in self.sets)
+            self.__dict__["_symbolic"] = replace(self, sets=sets, inertias=())
+        return self.__dict__["_symbolic"]
 
     # --- bond graphs ------------------------------------------------------------------------
     def component(self, *, symbolic: bool = False):
