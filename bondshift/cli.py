@@ -29,7 +29,7 @@ from . import __version__  # noqa: E402
 app = typer.Typer(
     name="bondshift",
     help="Bond graphs to gear-shift controllers: derive, generate code, simulate and control.\n\n"
-    "Example: ``bondshift demo``, then ``bondshift compare --scenario examples/scenario-3-4.toml``",
+    "Example: `bondshift demo`, then `bondshift compare --scenario examples/scenario-3-4.toml`",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -61,7 +61,7 @@ def demo() -> None:
 
     Writes shift diagrams (PNG, SVG) and metrics (CSV, JSON) to ./bondshift-out/.
 
-    Example: ``bondshift demo``
+    Example: `bondshift demo`
     """
     from .demo import run_demo
 
@@ -111,10 +111,10 @@ def simulate(
 ) -> None:
     """Simulate one shift (any type, any gearbox) with one controller and write its diagram and metrics.
 
-    Examples: ``bondshift simulate -c pid``, ``bondshift simulate -c ramp --from 2 --to 3 --speed 3000``,
-    ``bondshift simulate -c pid --gearbox zf-8hp70 --from 7 --to 8``,
-    ``bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json``,
-    ``bondshift simulate -c pid --calibration calibration.toml`` (written by ``bondshift sweep``)
+    Examples: `bondshift simulate -c pid`, `bondshift simulate -c ramp --from 2 --to 3 --speed 3000`,
+    `bondshift simulate -c pid --gearbox zf-8hp70 --from 7 --to 8`,
+    `bondshift simulate --scenario examples/scenario-3-4.toml -c pid --json`,
+    `bondshift simulate -c pid --calibration calibration.toml` (written by `bondshift sweep`)
     """
     from .shift_command import run_shift_command
 
@@ -190,9 +190,9 @@ def compare(
 ) -> None:
     """Compare controllers on one shift: a metrics table, diagrams and an overlay.
 
-    Examples: ``bondshift compare --controllers ramp,pid --speed 3000``,
-    ``bondshift compare --gearbox my-gearbox.toml --from 1 --to 2``,
-    ``bondshift compare --scenario examples/scenario-3-4.toml --json > metrics.json``
+    Examples: `bondshift compare --controllers ramp,pid --speed 3000`,
+    `bondshift compare --gearbox my-gearbox.toml --from 1 --to 2`,
+    `bondshift compare --scenario examples/scenario-3-4.toml --json > metrics.json`
     """
     from .shift_command import run_shift_command
 
@@ -254,8 +254,8 @@ def cycle(
 
     cycle.json: profile, settings, shifts, totals, energy (schema bondshift/schemas/cycle.schema.json).
 
-    Examples: ``bondshift cycle``, ``bondshift cycle short -c ramp -o out``,
-    ``bondshift cycle --csv drive.csv --start-gear 2 --start-speed 1800 --json``
+    Examples: `bondshift cycle`, `bondshift cycle short -c ramp -o out`,
+    `bondshift cycle --csv drive.csv --start-gear 2 --start-speed 1800 --json`
     """
     from .cycle_command import run_cycle_command
 
@@ -276,9 +276,9 @@ def derive(
 ) -> None:
     """Assign causality and derive the state equations of a model or a gearbox.
 
-    Examples: ``bondshift derive seven-speed``, ``bondshift derive seven-speed --latex``,
-    ``bondshift derive zf-8hp70 --mode A=locked,B=locked``, ``bondshift derive my-gearbox.toml``,
-    ``bondshift derive dc-motor-gear --json``
+    Examples: `bondshift derive seven-speed`, `bondshift derive seven-speed --latex`,
+    `bondshift derive zf-8hp70 --mode A=locked,B=locked`, `bondshift derive my-gearbox.toml`,
+    `bondshift derive dc-motor-gear --json`
     """
     if latex and as_json:
         _usage_error("--latex and --json are two output formats: give one of them")
@@ -297,7 +297,7 @@ def gears(
     Prints the forward gears by ratio, reverse and neutral, the ratio steps and spread, the single-swap shifts,
     and (when the gearbox has a table) whether its table is among the proposals.
 
-    Examples: ``bondshift gears zf-8hp70``, ``bondshift gears my-gearbox.toml --json``
+    Examples: `bondshift gears zf-8hp70`, `bondshift gears my-gearbox.toml --json`
     """
     from .gearbox_command import gears_text
 
@@ -320,8 +320,8 @@ def draw(
 
     Derivative-causality storage is drawn dashed red, states double-bordered blue.
 
-    Examples: ``bondshift draw seven-speed -o gearbox.svg``,
-    ``bondshift draw seven-speed --mode Cl2=locked --mode Cl3=locked -o third.svg``
+    Examples: `bondshift draw seven-speed -o gearbox.svg`,
+    `bondshift draw seven-speed --mode Cl2=locked --mode Cl3=locked -o third.svg`
     """
     from bondgraph.drawing import DrawingError
     from bondgraph.drawing import draw as draw_graph
@@ -365,7 +365,7 @@ def list_models(
 ) -> None:
     """List the models that `derive` and `draw` know.
 
-    Examples: ``bondshift models``, ``bondshift models --json``
+    Examples: `bondshift models`, `bondshift models --json`
     """
     from .models import available_models
 

@@ -93,11 +93,11 @@ def sweep_command(
 ) -> None:
     """Run the scenario sweep SPEC; results stream to a Parquet dataset in --out.
 
-    Interrupt with Ctrl-C at any time: finished runs are on disk; ``--resume`` continues
+    Interrupt with Ctrl-C at any time: finished runs are on disk; `--resume` continues
     (with the same spec: a changed one is refused, naming the change).
 
-    Examples: ``bondshift sweep upshifts.toml -o runs/``, ``bondshift sweep upshifts.toml -o runs/ --resume``,
-    ``bondshift sweep upshifts.toml --scheduler tcp://10.0.0.5:8786 --calibration calibration.toml``
+    Examples: `bondshift sweep upshifts.toml -o runs/`, `bondshift sweep upshifts.toml -o runs/ --resume`,
+    `bondshift sweep upshifts.toml --scheduler tcp://10.0.0.5:8786 --calibration calibration.toml`
     """
     from .files import refuse_overwrite
     from .sweep import load_results, load_spec, plot_pareto, run_sweep, write_calibration

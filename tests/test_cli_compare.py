@@ -176,7 +176,7 @@ def test_every_command_help_has_an_example(capsys, name):
     code, out, _ = run_main(capsys, name, "--help")
     assert code == 0
     text = " ".join(out.split())
-    assert re.search(r"Examples?: ``bondshift " + re.escape(name), text), text
+    assert re.search(r"Examples?: `bondshift " + re.escape(name), text), text
 
 
 def test_simulate_and_compare_help_say_the_command_line_overrides_the_file(capsys):

@@ -126,3 +126,29 @@ def test_a_command_compiles_into_the_moved_cache_not_the_working_folder(tmp_path
     assert Path(r.stdout.strip()).parent == tmp_path / "cache" / "compiled"
     assert r.stderr == ""  # stderr is a pipe here: no compiling line
     assert list(work.iterdir()) == []  # nothing left in the folder the user is in
+
+
+# ------------------------------------------------------------------------------ help is plain text
+def _commands_of(module: str) -> list[list[str]]:
+    """The command paths (e.g. ``["sweeps", "pareto"]``) whose help texts live in ``module``."""
+    from bondshift.cli import app
+
+    found = []
+    for info in app.registered_commands:
+        if info.callback.__module__ == module:
+            found.append([info.name or info.callback.__name__])
+    for group in app.registered_groups:
+        for info in group.typer_instance.registered_commands:
+            if info.callback.__module__ == module:
+                found.append([group.name, info.name or info.callback.__name__])
+    return found
+
+
+@pytest.mark.parametrize("argv", [[], *_commands_of("bondshift.cli"), *_commands_of("bondshift.sweep_cli")],
+                         ids=lambda a: " ".join(a) or "bondshift")
+def test_help_has_no_rest_double_backticks(argv, capsys):
+    from bondshift.cli import main
+
+    assert main([*argv, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "Usage:" in out and "``" not in out
