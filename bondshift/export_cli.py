@@ -169,3 +169,104 @@ def c_command(
     folder = export_c(target, out, force=force)
     typer.echo(f"wrote {folder}/{target.identifier}.h and .c (+ {target.identifier}_casadi.h/.c): "
                f"{target.identifier}_xdot, {target.identifier}_y, {target.identifier}_jac")
+
+
+MPC_CONTROLLERS = ("mpc", "mimo_mpc")
+"""The shift controllers whose speed phase is an offset-free MPC (exported by ``bondshift export controller``)."""
+
+
+def _parse_shift(shift: str) -> tuple[str, str]:
+    from_gear, sep, to_gear = shift.partition("-")
+    if not sep or not from_gear.strip() or not to_gear.strip():
+        raise AssignmentError(f"--shift {shift!r}: expected FROM-TO, e.g. --shift 3-4")
+    return from_gear.strip(), to_gear.strip()
+
+
+def record_controller_run(name: str, scenario):
+    """Simulate ``scenario`` under shift controller ``name`` and record its MPC's samples.
+
+    Returns
+    -------
+    tuple
+        ``(ctl, x_pred0, u_prev0, samples)``: the :class:`~controllers.mpc.OffsetFreeMPC` of the speed
+        phase, its state after the speed phase's reset, and per sample the arguments of
+        :meth:`~controllers.mpc.OffsetFreeMPC.update` (``y``, ``R``, ``D``, ``u_min``, ``u_max``) and
+        its results (``status``, ``u``, ``x_pred``) as :func:`export.controller.write_test_vectors` takes them.
+
+    Raises
+    ------
+    AssignmentError
+        For a controller without an MPC, or a run in which its speed phase never started.
+    """
+    import numpy as np
+
+    from .compare import make_controller
+    from .scenarios import build_plant, initial_state, run_shift
+
+    if name not in MPC_CONTROLLERS:
+        raise AssignmentError(f"-c {name!r}: the controllers with an MPC are {', '.join(MPC_CONTROLLERS)}")
+    plant = build_plant(scenario.friction, scenario.params, scenario.friction_scale)
+    _, pedal = initial_state(plant, scenario)
+    controller = make_controller(name, scenario, pedal)
+    ctl = controller.law.controller
+    rec: dict = {"samples": [], "start": None}
+    update, reset = ctl.update, ctl.reset
+
+    def recording_reset(x, u):
+        reset(x, u)
+        if rec["start"] is None:
+            rec["start"] = (ctl.observer._x.copy(), ctl.mpc.u_prev.copy())
+        else:
+            rec["done"] = True  # a second speed phase: the vectors hold the first one
+
+    def recording_update(y, R, D=None, *, u_min=None, u_max=None, **kw):
+        u, info = update(y, R, D, u_min=u_min, u_max=u_max, **kw)
+        if not rec.get("done"):
+            rec["samples"].append({"y": np.array(y, dtype=float), "R": np.array(R, dtype=float),
+                                   "D": np.array(D, dtype=float), "u_min": np.array(u_min, dtype=float),
+                                   "u_max": np.array(u_max, dtype=float), "status": 1 if info.ok else int(info.status),
+                                   "u": np.array(u, dtype=float), "x_pred": ctl.observer._x.copy()})
+        return u, info
+
+    ctl.update, ctl.reset = recording_update, recording_reset
+    try:
+        run_shift(scenario, controller, name)
+    finally:
+        del ctl.update, ctl.reset  # the instance attributes go; the methods are back
+    if rec["start"] is None or not rec["samples"]:
+        raise AssignmentError(f"the {name} run of the {scenario.from_gear}->{scenario.to_gear} shift never reached "
+                              "its speed phase: no MPC samples to record")
+    return ctl, rec["start"][0], rec["start"][1], rec["samples"]
+
+
+@export_app.command("controller")
+def controller_command(
+    out: Annotated[Path, typer.Option("-o", "--out", help="The folder to write (<id>.h, <id>.c, replay.c, "
+                                                          "test_vectors.txt).")],
+    shift: Annotated[str, typer.Option("--shift", help="The shift FROM-TO (the MPCs run the 3-4 power-on "
+                                                       "upshift).")] = "3-4",
+    controller: Annotated[str, typer.Option("-c", "--controller", help="mpc or mimo_mpc (as tuned).")] = "mimo_mpc",
+    identifier: Annotated[str | None, _ID] = None,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Write a shift controller's MPC sample as self-contained C, with test vectors from its Python run.
+
+    The C is the offset-free MPC's sample (observer, condensed QP with bounds and soft constraints, move,
+    prediction); the speed reference, the feedforward and the PID fallback stay with the caller.
+
+    Example: ``bondshift export controller --shift 3-4 -c mimo_mpc -o tcu/``
+    """
+    from export.atomic import check_target
+    from export.controller import export_controller, write_test_vectors
+
+    from .scenarios import ShiftScenario
+
+    check_target(out, force, folder=True)
+    ident = _identifier(identifier, out)
+    from_gear, to_gear = _parse_shift(shift)
+    ctl, x0, u0, samples = record_controller_run(controller, ShiftScenario(from_gear=from_gear, to_gear=to_gear))
+    folder = export_controller(ctl, out, identifier=ident, force=force)
+    write_test_vectors(folder / "test_vectors.txt", x0, u0, samples)
+    typer.echo(f"wrote {folder}/{ident}.h, {ident}.c, replay.c and test_vectors.txt ({len(samples)} samples of "
+               f"the {from_gear}->{to_gear} speed phase; {ctl.mpc.n_z} QP variables, {ctl.mpc.G.shape[0]} rows); "
+               f"check: gcc -O2 -o replay replay.c {ident}.c -lm && ./replay test_vectors.txt")

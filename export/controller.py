@@ -120,7 +120,8 @@ def _num(v: float) -> str:
 
 def _array(name: str, values, ctype: str = "double") -> str:
     flat = np.asarray(values, dtype=float).ravel()
-    body = ", ".join(_num(v) for v in flat) if flat.size else "0.0"
+    fmt = _num if ctype == "double" else (lambda v: str(int(v)))
+    body = ", ".join(fmt(v) for v in flat) if flat.size else "0"
     lines, line = [], []
     for item in body.split(", "):
         line.append(item)
@@ -193,8 +194,11 @@ def controller_source(ident: str, d: ControllerData) -> str:
     ncl = Nc * nu
     nv = d.Mo.shape[0]
     off = N + nym
+    rows, cols = np.nonzero(d.Mo)  # row-major order: the product skips exact zeros (same rounding)
+    row_ptr = np.searchsorted(rows, np.arange(nv + 1))
     consts = [
-        _array("MO", d.Mo), _array("HINV", d.H_inv), _array("GM", d.G), _array("ROWN", d.row_norm),
+        _array("MO_VAL", d.Mo[rows, cols]), _array("MO_COL", cols, "int"), _array("MO_ROW", row_ptr, "int"),
+        _array("HINV", d.H_inv), _array("GM", d.G), _array("ROWN", d.row_norm),
         _array("LBX", d.lbx), _array("UBX", d.ubx), _array("CUM", d.cum), _array("BA", d.Ba),
         _array("UTGT", np.tile(d.u_target, Np)),
     ]
@@ -391,10 +395,9 @@ int {ident}_step({ident}_t *c, const double *y, const double *R, const double *D
     for (int i = 0; i < NPH * NY; i++) w[OFF_R + i] = R[i];
     for (int i = 0; i < NPH * NU; i++) w[OFF_T + i] = Ut ? Ut[i] : UTGT[i];
     w[NW - 1] = 1.0;
-    for (int r0 = 0; r0 < NV; r0++) {{
+    for (int r0 = 0; r0 < NV; r0++) {{  /* v = Mo w, Mo in compressed rows */
         double acc = 0.0;
-        const double *row = MO + (long)r0 * NW;
-        for (int j = 0; j < NW; j++) acc += row[j] * w[j];
+        for (int e = MO_ROW[r0]; e < MO_ROW[r0 + 1]; e++) acc += MO_VAL[e] * w[MO_COL[e]];
         v[r0] = acc;
     }}
     for (int i = 0; i < NZ; i++) {{ c->lb[i] = LBX[i]; c->ub[i] = UBX[i]; }}
@@ -433,14 +436,52 @@ def replay_harness(ident: str) -> str:
     ``<id>_step`` and prints the largest relative error of ``u`` and ``x_pred``.
 
     ``replay FILE`` starts every sample from the recorded state (per-sample errors);
-    ``replay FILE --closed-loop`` lets the C controller carry its own state through the run.
+    ``replay FILE --closed-loop`` lets the C controller carry its own state through the run;
+    ``replay FILE --time`` also times every recorded sample, from its recorded state, 200 times
+    (median and 99th percentile of one step).
     """
     up = ident.upper()
     return f"""/* Replays test vectors recorded from the Python controller (bondshift export.controller). */
+#define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include "{ident}.h"
+
+#define MAX_SAMPLES 4096
+#define REPEATS 200
+
+static int compare(const void *a, const void *b) {{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}}
+
+static double now(void) {{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}}
+
+/* every recorded sample REPEATS times from its recorded state: median and p99 of one step [us] */
+static void timing({ident}_t *ctl, int n, double (*xs)[{up}_N], double (*us)[{up}_NU], double (*ys)[{up}_NYM],
+                   double (*Rs)[{up}_NP * {up}_NY], double (*Ds)[{up}_NP * {up}_NMD + 1], double (*los)[{up}_NU],
+                   double (*his)[{up}_NU], int bounds) {{
+    static double t[MAX_SAMPLES * REPEATS];
+    double u[{up}_NU];
+    int m = 0;
+    for (int r = 0; r < REPEATS; r++)
+        for (int k = 0; k < n; k++) {{
+            memcpy(ctl->x_pred, xs[k], sizeof ctl->x_pred);
+            memcpy(ctl->u_prev, us[k], sizeof ctl->u_prev);
+            double t0 = now();
+            {ident}_step(ctl, ys[k], Rs[k], Ds[k], NULL, bounds ? los[k] : NULL, bounds ? his[k] : NULL, u);
+            t[m++] = now() - t0;
+        }}
+    qsort(t, m, sizeof t[0], compare);
+    printf("C step: median %.2f us, p99 %.2f us over %d steps\\n", 1e6 * t[m / 2], 1e6 * t[(int)(0.99 * m)], m);
+}}
 
 static int read(FILE *fh, double *a, int n) {{
     for (int i = 0; i < n; i++) if (fscanf(fh, "%lf", &a[i]) != 1) return 1;
@@ -454,28 +495,47 @@ static double rel(double got, double want) {{
 int main(int argc, char **argv) {{
     FILE *fh = fopen(argc > 1 ? argv[1] : "test_vectors.txt", "r");
     int resync = !(argc > 2 && strcmp(argv[2], "--closed-loop") == 0);
+    int timed = argc > 2 && strcmp(argv[2], "--time") == 0;
+    static double xs[MAX_SAMPLES][{up}_N], us[MAX_SAMPLES][{up}_NU], ys[MAX_SAMPLES][{up}_NYM];
+    static double Rs[MAX_SAMPLES][{up}_NP * {up}_NY], Ds[MAX_SAMPLES][{up}_NP * {up}_NMD + 1];
+    static double los[MAX_SAMPLES][{up}_NU], his[MAX_SAMPLES][{up}_NU];
     if (!fh) {{ perror("test vectors"); return 2; }}
     static {ident}_t ctl;
     double x0[{up}_N], u0[{up}_NU];
-    int samples;
-    if (fscanf(fh, "%d", &samples) != 1 || read(fh, x0, {up}_N) || read(fh, u0, {up}_NU)) return 2;
+    int samples, bounds, fallbacks = 0;
+    if (fscanf(fh, "%d %d", &samples, &bounds) != 2 || read(fh, x0, {up}_N) || read(fh, u0, {up}_NU)) return 2;
     {ident}_init(&ctl, x0, u0);
     double worst = 0.0;
     for (int k = 0; k < samples; k++) {{
         double y[{up}_NYM], R[{up}_NP * {up}_NY], D[{up}_NP * {up}_NMD + 1], u_ref[{up}_NU], x_ref[{up}_N];
-        double st, u[{up}_NU];
+        double st, u[{up}_NU], lo[{up}_NU], hi[{up}_NU];
         if (read(fh, y, {up}_NYM) || read(fh, R, {up}_NP * {up}_NY) || read(fh, D, {up}_NP * {up}_NMD)
+            || (bounds && (read(fh, lo, {up}_NU) || read(fh, hi, {up}_NU)))
             || read(fh, &st, 1) || read(fh, u_ref, {up}_NU) || read(fh, x_ref, {up}_N)) return 2;
-        int status = {ident}_step(&ctl, y, R, D, NULL, NULL, NULL, u);
-        if (status != (int)st) {{ printf("sample %d: status %d, Python %d\\n", k, status, (int)st); return 1; }}
-        for (int j = 0; j < {up}_NU; j++) worst = fmax(worst, rel(u[j], u_ref[j]));
-        for (int i = 0; i < {up}_N; i++) worst = fmax(worst, rel(ctl.x_pred[i], x_ref[i]));
+        if (k < MAX_SAMPLES) {{  /* kept for --time */
+            memcpy(xs[k], ctl.x_pred, sizeof xs[k]);
+            memcpy(us[k], ctl.u_prev, sizeof us[k]);
+            memcpy(ys[k], y, sizeof ys[k]);
+            memcpy(Rs[k], R, sizeof Rs[k]);
+            memcpy(Ds[k], D, sizeof Ds[k]);
+            memcpy(los[k], lo, sizeof los[k]);
+            memcpy(his[k], hi, sizeof his[k]);
+        }}
+        int status = {ident}_step(&ctl, y, R, D, NULL, bounds ? lo : NULL, bounds ? hi : NULL, u);
+        if ((status == 1) != ((int)st == 1)) {{
+            printf("sample %d: status %d, Python %d\\n", k, status, (int)st);
+            return 1;
+        }}
+        if (status != 1) fallbacks++;  /* Python's fallback controller acted: its MV is not the C's */
+        else for (int j = 0; j < {up}_NU; j++) worst = fmax(worst, rel(u[j], u_ref[j]));
+        for (int i = 0; i < {up}_N && status == 1; i++) worst = fmax(worst, rel(ctl.x_pred[i], x_ref[i]));
         if (resync) {{  /* start the next sample from Python's state: per-sample errors, not accumulated */
             for (int j = 0; j < {up}_NU; j++) ctl.u_prev[j] = u_ref[j];
             for (int i = 0; i < {up}_N; i++) ctl.x_pred[i] = x_ref[i];
         }}
     }}
-    printf("%d samples, max relative error %.3e\\n", samples, worst);
+    printf("%d samples, max relative error %.3e, %d failed QPs\\n", samples, worst, fallbacks);
+    if (timed) timing(&ctl, samples < MAX_SAMPLES ? samples : MAX_SAMPLES, xs, us, ys, Rs, Ds, los, his, bounds);
     return 0;
 }}
 """
@@ -492,15 +552,28 @@ def write_test_vectors(path: str | os.PathLike, x_pred0: Sequence[float], u_prev
     x_pred0, u_prev0
         The controller's state before the first sample (``ctl.observer._x``, ``ctl.mpc.u_prev``).
     samples
-        Per sample: ``y``, ``R`` (``Np x ny``), ``D`` (``Np x nmd``), ``status`` (1 optimal),
-        ``u`` and ``x_pred`` (the observer prediction after the sample).
+        Per sample: ``y``, ``R`` (``Np x ny``), ``D`` (``Np x nmd``), optionally ``u_min`` and
+        ``u_max`` (this sample's MV bounds; all samples or none), ``status`` (1 optimal), ``u`` and
+        ``x_pred`` (the observer prediction after the sample).
+
+    Raises
+    ------
+    ExportError
+        When some samples have bounds and others not.
     """
     def line(values) -> str:
         return " ".join(repr(float(v)) for v in np.asarray(values, dtype=float).ravel())
 
-    out = [str(len(samples)), line(x_pred0), line(u_prev0)]
+    has = {("u_min" in s) and ("u_max" in s) for s in samples}
+    if len(has) > 1:
+        raise ExportError("test vectors: give u_min and u_max for every sample or for none")
+    bounds = bool(has and has.pop())
+    out = [f"{len(samples)} {int(bounds)}", line(x_pred0), line(u_prev0)]
     for s in samples:
-        out += [line(s["y"]), line(s["R"]), line(s["D"]), str(int(s["status"])), line(s["u"]), line(s["x_pred"])]
+        out += [line(s["y"]), line(s["R"]), line(s["D"])]
+        if bounds:
+            out += [line(s["u_min"]), line(s["u_max"])]
+        out += [str(int(s["status"])), line(s["u"]), line(s["x_pred"])]
     path = Path(path)
     path.write_text("\n".join(out) + "\n")
     return path

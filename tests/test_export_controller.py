@@ -46,7 +46,7 @@ def _replay(ctl, folder, vectors, *options):
                     str(folder / "tcu_mpc.c"), "-lm"], check=True, capture_output=True, text=True)
     proc = subprocess.run([str(exe), str(vectors), *options], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    m = re.search(r"(\d+) samples, max relative error (\S+)", proc.stdout)
+    m = re.search(r"(\d+) samples, max relative error (\S+),", proc.stdout)
     assert m, proc.stdout
     return int(m.group(1)), float(m.group(2))
 
@@ -99,3 +99,38 @@ def test_existing_folder_needs_force(scenario, tmp_path):
     with pytest.raises(ValueError, match=r"needs a controllers\.mpc\.OffsetFreeMPC"):
         export_controller(ctl.mpc, tmp_path / "other")
     assert sorted(p.name for p in folder.iterdir()) == ["mpc.c", "mpc.h", "replay.c"]
+
+
+@pytest.mark.parametrize("name", ["mpc", "mimo_mpc"])
+def test_cli_exports_the_tuned_shift_controller(capsys, tmp_path, name):
+    """``bondshift export controller``: the tuned MPC of the 3 -> 4 shift, its vectors from the simulated shift."""
+    from tests.cli_helpers import run_main
+
+    out = tmp_path / "tcu"
+    code, text, err = run_main(capsys, "export", "controller", "--shift", "3-4", "-c", name, "-o", str(out))
+    assert code == 0, err
+    assert "samples of the 3->4 speed phase" in text
+    assert sorted(p.name for p in out.iterdir()) == ["replay.c", "tcu.c", "tcu.h", "test_vectors.txt"]
+    assert "malloc" not in (out / "tcu.c").read_text()
+    exe = out / "replay"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-o", str(exe), str(out / "replay.c"),
+                    str(out / "tcu.c"), "-lm"], check=True, capture_output=True, text=True)
+    proc = subprocess.run([str(exe), str(out / "test_vectors.txt"), "--closed-loop"], capture_output=True, text=True,
+                          check=True)
+    m = re.search(r"(\d+) samples, max relative error (\S+), (\d+) failed QPs", proc.stdout)
+    assert m and int(m.group(1)) >= 20 and int(m.group(3)) == 0, proc.stdout
+    assert float(m.group(2)) <= 1e-9
+    timed = subprocess.run([str(exe), str(out / "test_vectors.txt"), "--time"], capture_output=True, text=True,
+                           check=True).stdout
+    assert re.search(r"C step: median \d+\.\d+ us, p99 \d+\.\d+ us", timed), timed
+
+
+@pytest.mark.parametrize(("args", "message"), [(["-c", "pid"], r"the controllers with an MPC are mpc, mimo_mpc"),
+                                               (["--shift", "34"], r"expected FROM-TO"),
+                                               (["--shift", "4-3", "-c", "mpc"], r"speed phase of a power-on upshift")])
+def test_cli_controller_bad_input(capsys, tmp_path, args, message):
+    from tests.cli_helpers import run_main
+
+    code, _, err = run_main(capsys, "export", "controller", *args, "-o", str(tmp_path / "tcu"))
+    assert code == 2 and re.search(message, err), err
+    assert not (tmp_path / "tcu").exists()
