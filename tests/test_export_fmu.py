@@ -192,3 +192,12 @@ def test_bad_output_spec_and_start_values(speed_phase, tmp_path):
         export_fmu(speed_phase, tmp_path / "a.fmu", x_start={"w_X": 1.0})
     with pytest.raises(ValueError, match=r"ends in \.fmu"):
         export_fmu(speed_phase, tmp_path / "a.zip")
+
+
+def test_missing_fmpy_is_one_line_naming_the_extra(speed_phase, tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "fmpy", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"pip install 'bondshift\[export\]'"):
+        export_fmu(speed_phase, tmp_path / "a.fmu")
+    assert list(tmp_path.iterdir()) == []
