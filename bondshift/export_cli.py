@@ -98,8 +98,8 @@ def fmu_command(
 ) -> None:
     """Write an FMI 2.0 FMU (Model Exchange and Co-Simulation) of a model in one mode.
 
-    Examples: ``bondshift export fmu seven-speed --mode Cl2=locked -o speed_phase.fmu``,
-    ``bondshift export fmu mass-spring-damper --param I_m=2 --param C_k=0.01 --param R_d=0.5 -o msd.fmu``
+    Examples: `bondshift export fmu seven-speed --mode Cl2=locked -o speed_phase.fmu`,
+    `bondshift export fmu mass-spring-damper --param I_m=2 --param C_k=0.01 --param R_d=0.5 -o msd.fmu`
     """
     from export import export_fmu
     from export.atomic import check_target
@@ -132,7 +132,7 @@ def mat_command(
 ) -> None:
     """Write a linear mode as a MATLAB .mat file: A, B, C, D (and Ad, Bd, dt), names, units.
 
-    Example: ``bondshift export mat seven-speed --mode Cl2=locked --dt 0.01 -o speed_phase.mat``
+    Example: `bondshift export mat seven-speed --mode Cl2=locked --dt 0.01 -o speed_phase.mat`
     """
     from export.atomic import check_target
     from export.matfile import export_mat
@@ -159,7 +159,7 @@ def c_command(
 ) -> None:
     """Write the C of a mode's dynamics, outputs and Jacobian with a header a C or Simulink user can call.
 
-    Example: ``bondshift export c seven-speed --mode Cl2=locked -o speed_phase/ --id speed_phase``
+    Example: `bondshift export c seven-speed --mode Cl2=locked -o speed_phase/ --id speed_phase`
     """
     from export.atomic import check_target
     from export.c_api import export_c
@@ -172,7 +172,7 @@ def c_command(
 
 
 MPC_CONTROLLERS = ("mpc", "mimo_mpc")
-"""The shift controllers whose speed phase is an offset-free MPC (exported by ``bondshift export controller``)."""
+"""The shift controllers whose speed phase is an offset-free MPC (exported by `bondshift export controller`)."""
 
 
 def _parse_shift(shift: str) -> tuple[str, str]:
@@ -183,15 +183,15 @@ def _parse_shift(shift: str) -> tuple[str, str]:
 
 
 def record_controller_run(name: str, scenario):
-    """Simulate ``scenario`` under shift controller ``name`` and record its MPC's samples.
+    """Simulate `scenario` under shift controller `name` and record its MPC's samples.
 
     Returns
     -------
     tuple
-        ``(ctl, x_pred0, u_prev0, samples)``: the :class:`~controllers.mpc.OffsetFreeMPC` of the speed
+        `(ctl, x_pred0, u_prev0, samples)`: the :class:`~controllers.mpc.OffsetFreeMPC` of the speed
         phase, its state after the speed phase's reset, and per sample the arguments of
-        :meth:`~controllers.mpc.OffsetFreeMPC.update` (``y``, ``R``, ``D``, ``u_min``, ``u_max``) and
-        its results (``status``, ``u``, ``x_pred``) as :func:`export.controller.write_test_vectors` takes them.
+        :meth:`~controllers.mpc.OffsetFreeMPC.update` (`y`, `R`, `D`, `u_min`, `u_max`) and
+        its results (`status`, `u`, `x_pred`) as :func:`export.controller.write_test_vectors` takes them.
 
     Raises
     ------
@@ -254,7 +254,7 @@ def controller_command(
     The C is the offset-free MPC's sample (observer, condensed QP with bounds and soft constraints, move,
     prediction); the speed reference, the feedforward and the PID fallback stay with the caller.
 
-    Example: ``bondshift export controller --shift 3-4 -c mimo_mpc -o tcu/``
+    Example: `bondshift export controller --shift 3-4 -c mimo_mpc -o tcu/`
     """
     from export.atomic import check_target
     from export.controller import export_controller, write_test_vectors

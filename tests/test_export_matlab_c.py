@@ -165,3 +165,9 @@ def test_cli_mat_and_c(capsys, tmp_path):
     assert "speed_phase_xdot" in out and (tmp_path / "tcu" / "speed_phase.h").is_file()
     code, _, err = run_main(capsys, "export", "c", "seven-speed", "--mode", "Cl2", "-o", str(tmp_path / "tcu"))
     assert code == 2 and "not empty; pass --force" in err
+
+
+@pytest.mark.parametrize("command", ["fmu", "mat", "c", "controller"])
+def test_export_help_is_plain_text(capsys, command):
+    code, out, _ = run_main(capsys, "export", command, "--help")
+    assert code == 0 and "Usage:" in out and "Example" in out and "``" not in out
