@@ -8,10 +8,11 @@ wall time of a new process of the ``bondshift`` console script (median of the ru
   compile cache filled;
 * the same in a new empty folder (the per-user compile cache is still warm: nothing compiles);
 * cold: a new empty folder and an empty compile cache (``BONDSHIFT_CACHE_DIR`` set to a new
-  folder: every library compiles, one ``compiling ...`` line each on stderr).
+  folder: every library the shift needs compiles).
 
 Each simulate row checks that stdout is the metrics document with a completed shift, and reports
-how many ``compiling`` lines stderr showed.  Run it on a quiet machine: the machine's load
+how many shared libraries the run compiled (new ``.so`` files in the compile cache it used; the
+``compiling ...`` lines appear only on a terminal).  Run it on a quiet machine: the machine's load
 average is printed with the rows.
 """
 
@@ -72,10 +73,37 @@ def measure_help(runs: int, env: dict[str, str], cwd: Path) -> list[dict]:
     return [_row("bondshift --help", help_times, HELP_TARGET_S), _row("python -c 'import bondshift.cli'", imports)]
 
 
+def _libraries(cache: Path) -> int:
+    return sum(1 for _ in cache.glob("*.so")) if cache.is_dir() else 0
+
+
 def _simulate(cwd: Path, env: dict[str, str]) -> tuple[float, int]:
+    """Wall time of one run and the number of libraries it compiled."""
+    cache = _cache_of(env)
+    before = _libraries(cache)
     elapsed, proc = _run([*_command(), *SIMULATE, "-o", str(cwd / "out")], cwd, env)
     _check_metrics(proc.stdout)
-    return elapsed, proc.stderr.count("compiling ")
+    return elapsed, _libraries(cache) - before
+
+
+def _cache_of(env: dict[str, str]) -> Path:
+    """The compile cache a process with ``env`` uses (codegen.compiled.default_cache_dir under that env)."""
+    from codegen import compiled
+
+    saved = {k: os.environ.get(k) for k in (compiled.CACHE_DIR_ENV, compiled.COMPILED_DIR_ENV)}
+    try:
+        for k in saved:
+            if k in env:
+                os.environ[k] = env[k]
+            else:
+                os.environ.pop(k, None)
+        return compiled.default_cache_dir()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def measure_simulate(runs: int, env: dict[str, str], root: Path, cold: bool) -> list[dict]:
@@ -95,7 +123,7 @@ def measure_simulate(runs: int, env: dict[str, str], root: Path, cold: bool) -> 
     if cold:
         folder, cache = root / "cold", root / "cold-cache"
         folder.mkdir()
-        t, n = _simulate(folder, {**env, "BONDSHIFT_CACHE_DIR": str(cache), "BONDSHIFT_CACHE": str(cache)})
+        t, n = _simulate(folder, {**env, "BONDSHIFT_CACHE_DIR": str(cache)})
         size = sum(p.stat().st_size for p in cache.rglob("*") if p.is_file()) if cache.exists() else 0
         rows.append(_row(f"simulate, new folder, empty cache ({size / 1e6:.1f} MB compiled)", [t], None, n))
     return rows
@@ -104,12 +132,12 @@ def measure_simulate(runs: int, env: dict[str, str], root: Path, cold: bool) -> 
 def report(rows: list[dict]) -> str:
     """The rows as a fixed-width table."""
     lines = [f"{'case':52s} {'median [s]':>10s} {'min [s]':>8s} {'runs':>4s} {'target':>7s} {'met':>4s} "
-             f"{'compiling':>9s}"]
+             f"{'compiled':>8s}"]
     for r in rows:
         target = f"{r['target_s']:.1f}" if r["target_s"] is not None else "-"
         comp = "-" if r["compiling"] is None else str(r["compiling"])
         lines.append(f"{r['case']:52s} {r['median_s']:10.2f} {r['min_s']:8.2f} {r['runs']:4d} {target:>7s} "
-                     f"{r['met']:>4s} {comp:>9s}")
+                     f"{r['met']:>4s} {comp:>8s}")
     return "\n".join(lines)
 
 
