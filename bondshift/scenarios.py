@@ -279,9 +279,8 @@ def build_plant(friction: str = "coulomb", params: PowertrainParameters = DEFAUL
         pack = params.gearbox.pack(el.name.removeprefix(GEARBOX_PREFIX))
         law = friction_model(friction).for_clutch(pack)
         spec = FrictionSpec.from_law(law)
-        if friction_scale != 1.0:
-            spec = FrictionSpec(spec.torque * friction_scale, spec.slip, spec.capacity,
-                                spec.static_ratio * friction_scale)
+        if friction_scale != 1.0:  # the friction coefficient scaled; the stick band is a slip speed, kept
+            spec = replace(spec, torque=spec.torque * friction_scale, static_ratio=spec.static_ratio * friction_scale)
         specs[el.name] = spec
     return HybridPlant(graph, specs, {}, EXTERNAL_INPUTS, atol=atol)
 

@@ -194,6 +194,8 @@ def _resolve_backend(backend: Backend | str) -> Backend:
 def friction_capacity(faces, apply_force, mu, r_effective):
     """Torque capacity of a multi-plate clutch, :math:`T_{fmax} = N_f F_{app} \\mu r_e` [N m].
 
+    Numbers, arrays or sympy expressions are accepted (it is a product).
+
     Parameters
     ----------
     faces
@@ -204,8 +206,6 @@ def friction_capacity(faces, apply_force, mu, r_effective):
         Friction coefficient, dynamic or static [-].
     r_effective
         Effective radius :math:`r_e` [m] (:func:`~gearbox_models.parameters.effective_radius`).
-
-    Numbers, arrays or sympy expressions are accepted (it is a product).
     """
     return faces * apply_force * mu * r_effective
 
@@ -268,8 +268,10 @@ class FrictionLaw:
     static_ratio
         :math:`\\mu_s/\\mu_d` [-], > 0; :meth:`static_capacity` is ``capacity * static_ratio``.
 
-    Class attributes
-    ----------------
+    Notes
+    -----
+    Class attributes:
+
     name
         Registry name.
     requires

@@ -114,16 +114,14 @@ class FrictionSpec:
     def from_law(cls, law, static_ratio: float | None = None) -> FrictionSpec:
         """From a law of :mod:`gearbox_models.friction`: its slipping torque and its stick band.
 
-        The torque is ``law.slipping_torque(slip, capacity, backend=SYMPY)`` (the law itself,
+        The torque is ``law.slipping_torque(slip, capacity, backend="sympy")`` (the law itself,
         or for :class:`~gearbox_models.friction.Karnopp` its slip branch: its stick band is the
         plant's locked mode), the band ``law.stick_band`` [rad/s] (a law without these
         attributes: ``law.torque`` and no band).
         """
         w, c = sp.symbols("w c")
-        from gearbox_models.friction import SYMPY  # the law library lives with the gearbox
-
         torque = getattr(law, "slipping_torque", law.torque)
-        expr = torque(w, c, backend=SYMPY)
+        expr = torque(w, c, backend="sympy")  # by name: the law library lives above, with the gearbox
         ratio = static_ratio if static_ratio is not None else float(law.static_capacity(1.0))
         return cls(sp.sympify(expr), w, c, ratio, float(getattr(law, "stick_band", 0.0)))
 
@@ -500,7 +498,7 @@ class ModePlant:
         return self.guards(x, u, cap, sigma).full().ravel()
 
     def evaluate_outputs(self, x, u, cap, sigma) -> np.ndarray:
-        """Every element effort and flow at one point, in :attr:`output_names` order."""
+        """Every element effort and flow at one point, in ``output_names`` order."""
         return self.outputs(x, u, cap, sigma).full().ravel()
 
     def flows_of(self, x, u, cap, sigma) -> dict[str, float]:
@@ -514,7 +512,7 @@ class ModePlant:
         return out
 
     def inertia_kinematics(self, x, u) -> tuple[np.ndarray, np.ndarray]:
-        """Inertia flows :math:`v` [rad/s] (:attr:`HybridPlant.inertias` order), :math:`K = \\partial v/\\partial x_I`.
+        """Inertia flows :math:`v` [rad/s] (``HybridPlant.inertias`` order), :math:`K = \\partial v/\\partial x_I`.
 
         ``K`` has one column per inertia state of this mode (:math:`v = K x_I + v_r` for the
         linear kinematics of gear sets, :math:`v_r` from compliance states and flow inputs).

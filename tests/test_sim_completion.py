@@ -1,7 +1,7 @@
 """A shift whose oncoming element never locks is a failed shift: metrics, files, exit status (issue 17 item 1).
 
-Before, a viscous-law clutch (whose slip only decays towards zero) or a clutch at half its
-friction ran the engine away and was reported as a normal shift with a shift time.
+Before, a clutch at half its friction (or, until it got a stick band, a viscous-law clutch) ran the
+engine away and was reported as a normal shift with a shift time.
 """
 
 import csv
@@ -52,9 +52,16 @@ def test_the_schema_wants_a_reason_for_a_failed_shift(half_friction):
         validate_metrics(doc)
 
 
-def test_simulate_with_the_viscous_law_fails_the_shift_and_exits_1(tmp_path, capsys):
-    code, out, err = run_main(capsys, "simulate", "-c", "ramp", "--friction", "viscous", "--duration", "1.5",
-                              "-o", str(tmp_path))
+def _half_friction(tmp_path):
+    """A scenario file with the plant's friction at half the nominal (the clutch cannot hold the engine)."""
+    path = tmp_path / "half.toml"
+    path.write_text("[scenario]\nfriction_scale = 0.5\n")
+    return str(path)
+
+
+def test_half_friction_fails_the_shift_and_exits_1(tmp_path, capsys):
+    code, out, err = run_main(capsys, "simulate", "-c", "ramp", "--scenario", _half_friction(tmp_path),
+                              "--duration", "1.5", "-o", str(tmp_path))
     assert code == 1
     assert err.strip().splitlines() == [
         "failed shift 3->4 power-on upshift: ramp: oncoming element Cl1 never locked within 1.5 s"]
@@ -68,8 +75,8 @@ def test_simulate_with_the_viscous_law_fails_the_shift_and_exits_1(tmp_path, cap
 
 
 def test_compare_json_still_prints_the_document_and_exits_1(tmp_path, capsys):
-    code, out, err = run_main(capsys, "compare", "--controllers", "ramp", "--friction", "viscous", "--duration",
-                              "1.5", "-o", str(tmp_path), "--json")
+    code, out, err = run_main(capsys, "compare", "--controllers", "ramp", "--scenario", _half_friction(tmp_path),
+                              "--duration", "1.5", "-o", str(tmp_path), "--json")
     assert code == 1
     doc = json.loads(out)
     assert doc["controllers"]["ramp"]["completed"] is False
