@@ -12,7 +12,7 @@ Ports
 * junctions accept any number of bonds; their ports are the bonds themselves.
 
 Constitutive relations (``e`` effort, ``f`` flow, ``p`` momentum, ``q`` displacement)
-------------------------------------------------------------------------------------
+-------------------------------------------------------------------------------------
 * ``Se``: :math:`e = e_s(u)`;  ``Sf``: :math:`f = f_s(u)` (modulated by named signals ``u``)
 * ``I``: :math:`p = I f`, :math:`\\dot p = e`;  ``C``: :math:`q = C e`, :math:`\\dot q = f`
 * ``R``: :math:`e = R f` or a nonlinear law :math:`e = \\phi(f)` (and/or :math:`f = \\phi^{-1}(e)`)

@@ -138,6 +138,8 @@ def rigid_chain(n: int, ratios: Sequence[object] | None = None, *, alternating: 
         ``w{k-1}``), so that ``w{k-1} = n_Gk w{k}``; by default every transformer points
         forward, ``w{k} = n_Gk w{k-1}``.
 
+    Notes
+    -----
     The reflected inertia on ``w0`` is :math:`\\sum_k I_k \\prod_{j \\le k} g_j^2` with
     :math:`g_j = n_j` forward and :math:`1/n_j` reversed.
     """

@@ -77,7 +77,8 @@ _PEDAL = typer.Option("--pedal", help="Pedal 0..1 instead of --torque: the engin
 _FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, stribeck, karnopp.")
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
-_OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics.")
+_OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics, used as given. Without -o, each run "
+                    "writes to a new folder of its own, bondshift-out/COMMAND-SHIFT-TIME/, linked as bondshift-out/latest.")
 _GEARBOX = typer.Option("--gearbox", help="Gearbox: a library name (seven-speed, zf-8hp70) or a gearbox file "
                         "(.toml/.yaml); default the thesis' seven-speed.")
 _JSON = typer.Option("--json", help="Print the metrics.json document on stdout (nothing else; no progress bar).")
@@ -130,6 +131,7 @@ def simulate(
     from .calibration import load_calibration, settings_for
     from .compare import compare as run_compare
     from .progress import controller_progress
+    from .run_folder import link_latest, output_folder
     from .scenario_file import ScenarioFile, load_scenario_file
     from .shift_command import given_on_command_line, scenario_overrides
 
@@ -146,16 +148,19 @@ def simulate(
     settings = {n: dict(v) for n, v in (file.settings if file is not None else {}).items()}
     settings[names[0]] = {**settings.get(names[0], {}), **chosen.values}
     label = f"{file.name}, " if file is not None and file.name else ""
+    out_dir, run = output_folder(out, "out" in given, "simulate", the_scenario.from_gear, the_scenario.to_gear)
     with controller_progress(1, enabled=False if as_json else None) as progress:
-        result = run_compare(the_scenario, names, out, progress=progress, settings=settings,
+        result = run_compare(the_scenario, names, out_dir, progress=progress, settings=settings,
                              label=f"{label}calibration {Path(calibration).name}")
+    if run:
+        link_latest(out_dir)
     if as_json:
         typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
         _exit_if_failed(result)
         return
     typer.echo(f"calibration {calibration}: {the_scenario.from_gear}->{the_scenario.to_gear} {chosen.describe()}")
     typer.echo(result.table())
-    typer.echo(f"wrote {len(result.files)} files to {out}/")
+    typer.echo(f"wrote {len(result.files)} files to {out_dir}/")
     _exit_if_failed(result)
 
 
@@ -212,6 +217,7 @@ compares; written out so that ``--help`` does not import the drive cycle, ~1.4 s
 
 @app.command()
 def cycle(
+    ctx: typer.Context,
     profile: Annotated[
         str | None,
         typer.Argument(metavar="PROFILE", show_default=False,
@@ -257,10 +263,18 @@ def cycle(
     Examples: `bondshift cycle`, `bondshift cycle short -c ramp -o out`,
     `bondshift cycle --csv drive.csv --start-gear 2 --start-speed 1800 --json`
     """
-    from .cycle_command import run_cycle_command
+    from pathlib import Path
 
-    run_cycle_command(profile, controller=controller, csv_file=csv_file, calibration=calibration, out=out,
+    from .cycle_command import run_cycle_command
+    from .run_folder import link_latest, output_folder
+    from .shift_command import given_on_command_line
+
+    out_dir, run = output_folder(out, "out" in given_on_command_line(ctx), "cycle",
+                                 Path(csv_file or profile or "thesis").stem)
+    run_cycle_command(profile, controller=controller, csv_file=csv_file, calibration=calibration, out=out_dir,
                       as_json=as_json, start_gear=start_gear, start_speed=start_speed, gearbox=gearbox or None)
+    if run:
+        link_latest(out_dir)
 
 
 @app.command()

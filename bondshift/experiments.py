@@ -19,7 +19,7 @@ the ramp baseline is :func:`bondshift.scenarios.ramp_controller` with its ``t_sp
 to the target duration.
 
 Metrics added to those of :func:`~bondshift.scenarios.run_shift`
----------------------------------------------------------------
+----------------------------------------------------------------
 ``constraint_violations``
     Samples of the shift window (PREP .. REINST) at which a clutch capacity is outside
     :math:`[0, T_{max}]` of its pack, the engine torque intervention is outside

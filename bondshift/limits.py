@@ -69,8 +69,8 @@ def check_duration(value: float, limit: float, what: str, *, dt: float | None = 
 
     Raises
     ------
-    error
-        ``what must be at most 60 s of simulated time, found 1e+30`` (NaN and infinity
+    ValueError
+        (or the class given as ``error``) ``what must be at most 60 s of simulated time, found 1e+30`` (NaN and infinity
         included), or the number of steps of ``dt`` that it would take.
     """
     tail = f"; {hint}" if hint else ""

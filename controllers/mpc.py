@@ -1174,7 +1174,7 @@ class DisturbanceObserver:
         return self._xf[self.model.disturbance_slice]
 
     def correct(self, y, measured_disturbance=None) -> np.ndarray:
-        """:math:`\\hat x_{k|k}` from the measured outputs ``y`` (in :attr:`measured` order)."""
+        """:math:`\\hat x_{k|k}` from the measured outputs ``y`` (in ``measured`` order)."""
         x = self._x
         innov = np.asarray(y, dtype=float) - self.Cm @ x
         if self._nmd and measured_disturbance is not None:
@@ -1217,8 +1217,10 @@ class OffsetFreeMPC:
 
     Attributes
     ----------
-    samples, fallback_samples
-        Samples run, and those in which the fallback acted.
+    samples
+        Samples run.
+    fallback_samples
+        Samples in which the fallback acted.
     failure_samples
         Indices of those samples (for the results).
     """
@@ -1284,7 +1286,7 @@ class OffsetFreeMPC:
 
     def update(self, y, reference, measured_disturbance=None, *, u_target=None, u_min=None,
                u_max=None) -> tuple[np.ndarray, MPCInfo]:
-        """One sample from the measured outputs ``y`` (in the observer's :attr:`~DisturbanceObserver.measured` order).
+        """One sample from the measured outputs ``y`` (in the observer's ``measured`` order).
 
         ``reference``, ``measured_disturbance``, ``u_target``, ``u_min``, ``u_max`` as for
         :meth:`LinearMPC.step`.  Returns the MV to apply and the step's :class:`MPCInfo`
@@ -1390,7 +1392,7 @@ class SignalMPCController:
     mpc
         The :class:`OffsetFreeMPC`.
     outputs
-        Measured output name (the observer's :attr:`~DisturbanceObserver.measured`) ->
+        Measured output name (the observer's ``measured``) ->
         measurement signal name (e.g. ``{"w_R3": "f(set3.I_R3)"}``).
     disturbances
         MD name -> measurement signal name (e.g. ``{"tau_Cl3": "e(Cl3)"}``) or a constant.

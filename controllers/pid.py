@@ -430,7 +430,7 @@ class SpeedPhasePID:
         self.profile: SpeedProfile | None = None
 
     def feasible_duration(self, slip: float, input_torque: float | None = None) -> float:
-        """The profile duration for a speed phase starting at slip ``slip`` [rad/s]: at least :attr:`duration`.
+        """The profile duration for a speed phase starting at slip ``slip`` [rad/s]: at least ``duration``.
 
         The profile's peak input acceleration is
         :math:`\\tfrac{15}{8} G (|s_0| + s_l) / T`.  In an STS shift only the input torque
@@ -438,7 +438,7 @@ class SpeedPhasePID:
         :math:`J\\,\\dot\\omega_{max} \\le u\\,|T_{in}|`; in a TSS shift the acting clutch drives
         it and must stay within its capacity,
         :math:`J\\,\\dot\\omega_{max} \\le u\\,T_{max}/|k_a| - |T_{in}| + c_{max}`.  The shortest
-        feasible :math:`T` follows; it is used when it is longer than :attr:`duration`.
+        feasible :math:`T` follows; it is used when it is longer than ``duration``.
         """
         torque = abs(self.plan.input_torque if input_torque is None else float(input_torque))
         change = self.G * (abs(float(slip)) + self.landing_slip)

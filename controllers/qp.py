@@ -139,8 +139,8 @@ def _as_matrices(H, G) -> tuple[np.ndarray, np.ndarray]:
 class QPSolver:
     """Interface of a backend: :meth:`setup` once with ``(H, G)``, then :meth:`solve` per sample.
 
-    After :meth:`setup` the solver owns writable data vectors :attr:`f`, :attr:`lbx`,
-    :attr:`ubx`, :attr:`lbg`, :attr:`ubg` (initially ``0`` and unbounded).  A caller on a
+    After :meth:`setup` the solver owns writable data vectors ``f``, ``lbx``,
+    ``ubx``, ``lbg``, ``ubg`` (initially ``0`` and unbounded).  A caller on a
     hot path writes into them in place and calls :meth:`solve_prepared`, which avoids
     copies; :meth:`solve` copies its arguments in first.  Subclasses implement
     :meth:`_setup` and :meth:`_solve` (reading the data vectors); the public methods time

@@ -870,9 +870,12 @@ class MPCSpeedLaw:
 
     Attributes
     ----------
-    model, mpc, controller
-        The prediction model, :class:`~controllers.mpc.LinearMPC` and
-        :class:`~controllers.mpc.OffsetFreeMPC` (all built here, once).
+    model
+        The prediction model (built here, once, like the two below).
+    mpc
+        The :class:`~controllers.mpc.LinearMPC`.
+    controller
+        The :class:`~controllers.mpc.OffsetFreeMPC`.
     step_times
         :class:`~controllers.mpc.MPCInfo` ``step_time`` of every speed-phase sample [s]:
         observer correction, QP data, solve, observer prediction.

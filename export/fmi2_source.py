@@ -2,7 +2,7 @@
 
 :func:`fmi2_source` returns one C file: a block of ``#define`` s describing the model (sizes,
 value-reference layout, start values, the CasADi function names) followed by the model
-independent implementation of every FMI 2.0 function (:data:`FMI2_BODY`).
+independent implementation of every FMI 2.0 function (``FMI2_BODY``).
 
 Value references, in this order (``n*`` the sizes): states ``0 .. nx-1``, their derivatives,
 inputs, outputs, parameters.  Co-Simulation integrates with the classical Runge-Kutta scheme
