@@ -78,7 +78,8 @@ _FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, s
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
 _OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics, used as given. Without -o, each run "
-                    "writes to a new folder of its own, bondshift-out/COMMAND-SHIFT-TIME/, linked as bondshift-out/latest.")
+                    "writes to a new folder of its own, bondshift-out/COMMAND-SHIFT-TIME/, linked as "
+                    "bondshift-out/latest.")
 _GEARBOX = typer.Option("--gearbox", help="Gearbox: a library name (seven-speed, zf-8hp70) or a gearbox file "
                         "(.toml/.yaml); default the thesis' seven-speed.")
 _JSON = typer.Option("--json", help="Print the metrics.json document on stdout (nothing else; no progress bar).")

@@ -110,7 +110,8 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
     scenario_path : str or None
         ``--scenario``.
     out : str
-        Output folder.
+        Output folder: as given with ``-o``, else a new run folder under it (``bondshift-out/simulate-3-4-<time>/``,
+        linked as ``bondshift-out/latest``).
     as_json : bool
         Print the metrics document as JSON (no table, no progress).
     single : bool
@@ -131,6 +132,7 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
     """
     from .compare import compare
     from .progress import controller_progress
+    from .run_folder import link_latest, output_folder
     from .scenario_file import ScenarioFile, load_scenario_file
 
     file = load_scenario_file(scenario_path) if scenario_path is not None else None
@@ -139,12 +141,16 @@ def run_shift_command(ctx: typer.Context, command_names: Sequence[str], *, contr
     scenario = (file or ScenarioFile(path=None)).shift_scenario(overrides)
     names = _controller_names(command_names, controller_param in given, file, single)
     settings = dict(file.settings) if file is not None else {}
+    out_dir, run = output_folder(out, "out" in given, "simulate" if single else "compare", scenario.from_gear,
+                                 scenario.to_gear)  # without -o: a run folder of its own (bondshift.run_folder)
     with controller_progress(len(names), enabled=False if as_json else None) as progress:
-        result = compare(scenario, names, out, progress=progress, settings=settings,
+        result = compare(scenario, names, out_dir, progress=progress, settings=settings,
                          label=file.name if file is not None else None)
+    if run:
+        link_latest(out_dir)
     if as_json:
         typer.echo(json.dumps(result.document(), indent=2, allow_nan=False))
         return result
     typer.echo(result.table())
-    typer.echo(f"wrote {len(result.files)} files to {out}/")
+    typer.echo(f"wrote {len(result.files)} files to {out_dir}/")
     return result
