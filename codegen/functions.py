@@ -7,14 +7,14 @@ nothing touches sympy: the simulator and the MPC call CasADi functions only.
 
 Signatures (``p`` is present only when some parameters are left symbolic):
 
-==============  ==========================  ====================================
-function        inputs                      outputs
-==============  ==========================  ====================================
-``dynamics``    ``x``, ``u`` [, ``p``]      ``xdot``
-``outputs``     ``x``, ``u`` [, ``p``]      ``y``
-``jacobians``   ``x``, ``u`` [, ``p``]      ``df_dx``, ``df_du``, ``dy_dx``, ``dy_du``
-``state_space`` [``p``]                     ``A``, ``B``, ``C``, ``D`` (linear only)
-==============  ==========================  ====================================
+================  ==========================  =============================================
+function          inputs                      outputs
+================  ==========================  =============================================
+``dynamics``      ``x``, ``u`` [, ``p``]      ``xdot``
+``outputs``       ``x``, ``u`` [, ``p``]      ``y``
+``jacobians``     ``x``, ``u`` [, ``p``]      ``df_dx``, ``df_du``, ``dy_dx``, ``dy_du``
+``state_space``   [``p``]                     ``A``, ``B``, ``C``, ``D`` (linear only)
+================  ==========================  =============================================
 
 ``jacobians`` returns sparse matrices (``.full()`` densifies).  ``state_space`` exists when
 the dynamics and the outputs are affine in ``x`` and ``u`` (checked structurally on the

@@ -826,13 +826,13 @@ class PhaseMachine:
 
     Exit conditions (one transition per sample, so every phase lasts at least one sample):
 
-    ========= ======================================================================
+    ========== ======================================================================
     ``PREP``   after :attr:`PhaseSettings.fill_time`
     ``TORQUE`` :math:`|e_{off}| <` threshold, or after ``torque_timeout``
     ``SPEED``  :math:`|\\omega_{on}| <` ``slip_band``, or the slip changed sign since the
                phase began, or the oncoming element is locked; or after ``speed_timeout``
     ``REINST`` after ``reinst_time``; then ``DONE``
-    ========= ======================================================================
+    ========== ======================================================================
 
     In a TSS shift ``SPEED`` watches the oncoming element's slip as it is brought to zero;
     in an STS shift the oncoming element is open in ``SPEED`` and its slip is the

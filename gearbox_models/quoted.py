@@ -4,7 +4,7 @@ They are data to fit the planetary ratios to (:mod:`gearbox_models.fit`); the mo
 ratios are always derived from the bond graph.  As the thesis' table lost its columns in
 extraction, the values are those restated in the project's digest.  They are not all
 consistent with the kinematics: with i3 = 1.71 and i7 = 0.72 the kinematics force
-i6 = 0.861 and |iR| = 4.40.
+i6 = 0.861 and :math:`|i_R|` = 4.40.
 """
 
 QUOTED_RATIOS: dict[str, float] = {

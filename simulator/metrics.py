@@ -656,7 +656,7 @@ class ShiftMetrics:
     shift_time_s : float
         See :func:`shift_time` [s].
     peak_jerk_mps3, rms_jerk_mps3 : float
-        Peak |j| and time-RMS of the filtered jerk in the evaluation window [m/s^3].
+        Peak :math:`|j|` and time-RMS of the filtered jerk in the evaluation window [m/s^3].
     vdv_mps175 : float
         Vibration dose value of the Wd-weighted vehicle acceleration [m/s^1.75].
     clutch_energy_J : float
