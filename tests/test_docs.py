@@ -1,6 +1,6 @@
 """The API reference covers every module: the generator of docs/api lists each one, once.
 
-Fast (no Sphinx build): imports the docs extension's generator and compares its module list
+Fast (no Sphinx build, no docs extra needed): imports the docs extension's generator and compares its module list
 with the packages pyproject.toml installs, walked with pkgutil.  ``make docs`` builds the site.
 """
 
@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "docs" / "_ext"))
 
-docs = pytest.importorskip("bondshift_docs", reason="docs/_ext/bondshift_docs.py needs sphinx (the docs extra)")
+import bondshift_docs as docs  # noqa: E402 (from docs/_ext; runs without Sphinx)
 
 
 def test_every_package_of_pyproject_has_a_page():

@@ -35,8 +35,13 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from sphinx.errors import ExtensionError
-from sphinx.util import logging
+try:
+    from sphinx.errors import ExtensionError
+    from sphinx.util import logging
+except ImportError:  # tests/test_docs.py runs the API generator where the docs extra is not installed
+    import logging
+
+    ExtensionError = RuntimeError
 
 logger = logging.getLogger(__name__)
 
