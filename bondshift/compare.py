@@ -452,9 +452,12 @@ class Comparison:
         """The ``metrics.json`` document (validated against the schema), as ``--json`` prints it."""
         from .schema import metrics_document
 
+        return metrics_document(self.description(), self.metrics_by_controller())
+
+    def metrics_by_controller(self) -> dict[str, dict[str, Any]]:
+        """Controller -> its metrics and the shift's type (what ``metrics.json`` and ``--json`` carry)."""
         kind = self.scenario.shift_type.value
-        by_controller = {n: {**r.metrics, "shift_type": kind} for n, r in self.runs.items()}
-        return metrics_document(self.description(), by_controller)
+        return {n: {**r.metrics, "shift_type": kind} for n, r in self.runs.items()}
 
 
 def compare(
@@ -552,7 +555,7 @@ def _write(result: Comparison, out_dir: str | Path) -> list[Path]:
                                  prefix=f"shift_{scenario.from_gear}{scenario.to_gear}",
                                  window=_figure_window(runs.values()))
     files = [p for paths in figures.values() for p in paths]
-    files.append(write_metrics(out / "metrics.json", result.description(), {n: r.metrics for n, r in runs.items()}))
+    files.append(write_metrics(out / "metrics.json", result.description(), result.metrics_by_controller()))
     csv_path = out / "metrics.csv"
     keys = sorted({k for r in runs.values() for k, v in r.metrics.items() if not isinstance(v, dict)})
     from .files import atomic_output  # every output is replaced atomically (issue 17: no 0-byte files)

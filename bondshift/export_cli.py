@@ -18,7 +18,9 @@ import typer
 
 __all__ = ["export_app", "parse_assignments", "resolve_target"]
 
-export_app = typer.Typer(name="export", help="Export a derived model and mode: FMI 2.0 FMU, MATLAB .mat, C.",
+export_app = typer.Typer(name="export", help="Export a derived model and mode: FMI 2.0 FMU, MATLAB .mat, C, and "
+                         "the MPC as embedded C.\n\nExamples: `bondshift export fmu seven-speed --mode Cl2=locked "
+                         "-o speed_phase.fmu`, `bondshift export controller --shift 3-4 -c mimo_mpc -o tcu/`",
                          no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                          rich_markup_mode=None)
 
