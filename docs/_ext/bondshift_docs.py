@@ -12,7 +12,8 @@ changed):
 * ``docs/notebooks/``: one page per ``notebooks/NN_*.py`` (jupytext percent scripts), with the
   markdown cells as text, the code cells as code and what each printed and displayed (figures as
   PNG).  Each notebook runs as a plain Python process (``docs/_ext/run_notebook.py``), two at a
-  time; the results are cached under ``docs/_build/.notebooks`` keyed by the SHA-256 of the
+  time, while Sphinx reads the other pages (the notebook pages are read last); the results are
+  cached under ``docs/_build/.notebooks`` keyed by the SHA-256 of the
   notebook, the runner and every ``.py`` file of the packages, so a docs-only rebuild does not
   run them again (``BONDSHIFT_DOCS_REUSE_NOTEBOOKS=1`` reuses a cached run even when the
   sources changed: for quick iterations on the pages only).  A notebook whose cell raises fails
@@ -286,22 +287,42 @@ def notebook_page(notebook: Path, run_dir: Path, figure_dir: str) -> str:
     return "\n".join(lines)
 
 
-def generate_notebooks(srcdir: Path, cache: Path) -> None:
+_RUNS: dict = {}  # the notebook runs of this build: started at builder-inited, awaited at the first page
+
+
+def start_notebooks(srcdir: Path, cache: Path) -> None:
+    """Start running the notebooks (two at a time) while Sphinx reads the other pages."""
     notebooks = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
     out = srcdir / "notebooks"
-    t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(lambda nb: _execute(nb, cache / nb.stem), notebooks))
+    for nb in notebooks:  # a page must exist for Sphinx to find it; its text is set at source-read
+        if not (out / f"{nb.stem}.md").exists():
+            write_if_changed(out / f"{nb.stem}.md", f"# {nb.stem}\n")
+    for stale in out.glob("*.md"):
+        if stale.stem not in {nb.stem for nb in notebooks}:
+            stale.unlink()
+    pool = ThreadPoolExecutor(max_workers=2)
+    futures = [pool.submit(_execute, nb, cache / nb.stem) for nb in notebooks]
+    _RUNS.clear()
+    _RUNS.update(pool=pool, futures=futures, notebooks=notebooks, out=out, cache=cache, t0=time.perf_counter())
+
+
+def finish_notebooks() -> None:
+    """Wait for the runs, fail the build on a failed notebook, write the pages and their figures."""
+    if not _RUNS or _RUNS.get("finished"):
+        return
+    _RUNS["finished"] = True
+    results = [f.result() for f in _RUNS["futures"]]
+    _RUNS["pool"].shutdown()
     failed = [(nb, err) for nb, _s, err in results if err is not None]
     if failed:
         message = "\n\n".join(f"{nb.name} failed:\n{err}" for nb, err in failed)
         raise ExtensionError(f"notebooks failed while building the docs:\n{message}")
     ran = [f"{nb.stem} {s:.0f} s" for nb, s, _e in results if s]
     logger.info(
-        "[bondshift_docs] notebooks: %s (%.0f s)", ", ".join(ran) or "all cached", time.perf_counter() - t0
+        "[bondshift_docs] notebooks: %s (%.0f s)", ", ".join(ran) or "all cached", time.perf_counter() - _RUNS["t0"]
     )
-    wanted = set()
-    for nb in notebooks:
+    out, cache = _RUNS["out"], _RUNS["cache"]
+    for nb in _RUNS["notebooks"]:
         run_dir = cache / nb.stem
         fig_dir = out / "_figures" / nb.stem
         fig_dir.mkdir(parents=True, exist_ok=True)
@@ -313,10 +334,27 @@ def generate_notebooks(srcdir: Path, cache: Path) -> None:
             if not (run_dir / stale.name).exists():
                 stale.unlink()
         write_if_changed(out / f"{nb.stem}.md", notebook_page(nb, run_dir, f"_figures/{nb.stem}"))
-        wanted.add(f"{nb.stem}.md")
-    for stale in out.glob("*.md"):
-        if stale.name not in wanted:
-            stale.unlink()
+
+
+def _notebooks_last(app, env, docnames) -> None:
+    """Read the notebook pages last, so the notebooks run while the API pages are read."""
+    pages = [d for d in docnames if d.startswith("notebooks/")]
+    docnames[:] = [d for d in docnames if not d.startswith("notebooks/")] + pages
+
+
+def _notebook_source(app, docname, source) -> None:
+    if docname.startswith("notebooks/"):
+        finish_notebooks()
+        source[0] = (Path(app.srcdir) / f"{docname}.md").read_text(encoding="utf-8")
+
+
+def _build_finished(app, exception) -> None:
+    if exception is None:  # no notebook page was read (an incremental build): failures still count
+        finish_notebooks()
+    elif _RUNS and not _RUNS.get("finished"):
+        for future in _RUNS["futures"]:
+            future.cancel()
+        _RUNS["pool"].shutdown(wait=True)
 
 
 # --------------------------------------------------------------------------- references
@@ -400,8 +438,8 @@ def _attribute_docstring(app, what, name, obj, options, lines) -> None:
 
 
 def _drop_private_bases(app, name, obj, options, bases) -> None:
-    """``show-inheritance`` without private helper bases (``_ProblemListError``): they have no page."""
-    bases[:] = [b for b in bases if not getattr(b, "__name__", "").startswith("_")] or bases[:0]
+    """``show-inheritance`` without ``object`` and private helper bases (``_ProblemListError``: no page)."""
+    bases[:] = [b for b in bases if b is not object and not getattr(b, "__name__", "").startswith("_")]
 
 
 # --------------------------------------------------------------------------- Sphinx
@@ -412,11 +450,14 @@ def _builder_inited(app) -> None:
     t0 = time.perf_counter()
     generate_api(srcdir)
     logger.info("[bondshift_docs] API pages generated (%.1f s)", time.perf_counter() - t0)
-    generate_notebooks(srcdir, Path(app.outdir).parent / ".notebooks")
+    start_notebooks(srcdir, Path(app.outdir).parent / ".notebooks")
 
 
 def setup(app):
     app.connect("builder-inited", _builder_inited)
+    app.connect("env-before-read-docs", _notebooks_last)
+    app.connect("source-read", _notebook_source)
+    app.connect("build-finished", _build_finished)
     app.connect("missing-reference", _missing_reference)
     app.connect("autodoc-process-bases", _drop_private_bases)
     app.connect("autodoc-process-docstring", _attribute_docstring, priority=400)  # before napoleon
