@@ -155,7 +155,7 @@ nitpick_ignore_regex = [
 nitpick_ignore = [
     ("py:class", word)
     for word in ["optional", "mapping", "iterable", "sequence", "callable", "path-like", "array_like",
-                 "array-like", "shape", "default", "scalar", "function", "str to str", "str to float"]
+                 "array-like", "shape", "default", "scalar", "function"]
 ]
 
 import doctest as _doctest  # noqa: E402
