@@ -346,6 +346,11 @@ class Gearbox:
     provenance: tuple[tuple[str, str], ...] = field(default=(), compare=False)
 
     def __post_init__(self):
+        try:  # plain numbers given as inertias become expressions (non-finite ones are refused here)
+            object.__setattr__(self, "inertias", tuple((m, _as_ratio(v, f"inertia of member {m!r}"))
+                                                       for m, v in self.inertias))
+        except GearboxError as exc:
+            raise GearboxError(exc.problems, self.name) from None
         problems = validate_gearbox(self)
         if problems:
             raise GearboxError(problems, self.name)

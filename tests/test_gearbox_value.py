@@ -203,3 +203,10 @@ def test_simulating_a_symbolic_gearbox_names_what_is_missing():
 
     with pytest.raises(PowertrainParameterError, match=r"gearbox 'seven-speed' has no number for \[.*'h1'"):
         PowertrainParameters(gearbox=seven_speed_gearbox(None))
+
+
+def test_plain_numbers_as_inertias():
+    gb = _simple_box(inertias=(("S1", 0.006), ("R1", 1)))
+    assert dict(gb.inertias) == {"S1": sp.Float(0.006), "R1": sp.Integer(1)}
+    with pytest.raises(GearboxError, match="inertia of member 'S1' must be a finite number"):
+        _simple_box(inertias=(("S1", float("inf")),))
