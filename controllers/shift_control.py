@@ -593,8 +593,8 @@ def _speed_pid(plan: ShiftPlan, gains: PIDGains, dt: float, duration: float, cap
 
 
 # ============================================================================== MPC law
-_OUTPUT_NAMES = ("w_R3", "w_R2")
-"""The prediction model's outputs: input and output speed (named as in the thesis' 7-speed, whatever the gearbox)."""
+_OUTPUT_NAMES = ("w_in", "w_out")
+"""The prediction model's outputs: the gearbox input and output speeds [rad/s], whatever the gearbox."""
 
 
 class SpeedPhaseShift(NamedTuple):
@@ -700,8 +700,9 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
     :func:`codegen.make_functions` and discretised with a zero-order hold at ``dt`` by
     :meth:`~controllers.mpc.LinearPredictionModel.from_mode_functions` with MV ``tau_Cl1``
     (behind the actuator's lag and dead time), MDs ``tau_Cl3, tau_in, tau_out`` and outputs
-    ``w_R3`` (tracked) and ``w_R2`` (measured only: without it the two integrating speeds
-    and their disturbances are not detectable from ``w_R3``).  States ``w_R3, w_C2``.
+    ``w_in`` (the input speed, tracked) and ``w_out`` (the output speed, measured only: without it
+    the two integrating speeds and their disturbances are not detectable from ``w_in``).  States:
+    the speed-phase mode's (``w_R3, w_C2`` for the thesis' 3 -> 4).
 
     The MPC then acts **around the feedforward** (the same one the PID has): the MV is the
     correction ``dtau_Cl1`` of the clutch request, and the capacity the feedforward request

@@ -197,7 +197,7 @@ def test_shift_cost_penalises_what_it_documents():
 def test_the_prediction_model():
     m1, m2 = speed_phase_model(), speed_phase_model(mimo=True)
     assert speed_phase_model() is m1  # built once
-    assert m1.state_names == ("w_R3", "w_C2") and m1.output_names == ("w_R3", "w_R2")
+    assert m1.state_names == ("w_R3", "w_C2") and m1.output_names == ("w_in", "w_out")
     assert m1.mv_names == ("dtau_Cl1",) and m2.mv_names == ("dtau_Cl1", "dtau_in")
     assert m1.md_names == ("tau_Cl3", "tau_in", "tau_out", "ff(tau_Cl1)")
     # the feedforward capacity acts through the clutch's own column; the engine MV through tau_in's
@@ -206,7 +206,7 @@ def test_the_prediction_model():
     assert m1.actuators[0] is not None and m2.actuators[1] is None
     # the clutch decelerates the input, the engine accelerates it
     assert m1.B[0, 0] < 0 < m2.B[0, 1]
-    DisturbanceObserver(m1)  # detectable with w_R3 and w_R2 measured
+    DisturbanceObserver(m1)  # detectable with the input and output speeds measured
 
 
 def test_bad_set_ups():
