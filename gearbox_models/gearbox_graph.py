@@ -18,6 +18,7 @@ from functools import lru_cache
 
 from bondgraph import BondGraph, Builder, Se, Sf
 
+from .gearbox import SET_KINDS
 from .planetary import double_pinion_planetary, ravigneaux, simple_planetary
 from .shift_elements import add_brake, add_clutch
 
@@ -30,7 +31,7 @@ def _assemble(b: Builder, gb, symbolic: bool) -> None:
     values = {} if symbolic else dict(gb.inertias)
     for s in gb.sets:
         inertias = {m: (values.get(m, gb.inertia_symbol(m)) if gb.has_inertia(m) else None) for m in s.member_names}
-        ratios = [s.ratio(r, symbolic=symbolic) for r in ("h", "h1", "h2") if r in _ratio_names(s)]
+        ratios = [s.ratio(r, symbolic=symbolic) for r in SET_KINDS[s.kind]["ratios"]]
         b.instance(_FACTORIES[s.kind](*ratios, name=s.name, members=s.member_of, inertias=inertias), s.name)
     for group in gb.joins:
         for a, c in itertools.pairwise(group):
@@ -45,12 +46,6 @@ def _assemble(b: Builder, gb, symbolic: bool) -> None:
         else:
             add_brake(b, e.name, gb.member_junction(e.members[0]))
     b.prefer_states(*(gb.inertia_element(m) for m in gb.preferred_states if gb.has_inertia(m)))
-
-
-def _ratio_names(s) -> tuple[str, ...]:
-    from .gearbox import SET_KINDS
-
-    return SET_KINDS[s.kind]["ratios"]
 
 
 @lru_cache(maxsize=64)
