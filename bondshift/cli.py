@@ -430,6 +430,17 @@ def _interrupted() -> int:
     return EXIT_INTERRUPTED
 
 
+def _keyboard_interrupt(signum, frame) -> None:
+    """Ctrl-C: remembered, then Python's KeyboardInterrupt.
+
+    A KeyboardInterrupt raised while a compiled library (CasADi) runs can come back as another
+    error (a call that returned nothing); the flag lets :func:`main` still report it as an
+    interruption (exit 130), never as a bad input.
+    """
+    _state["sigint"] = True
+    signal.default_int_handler(signum, frame)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code.
 
@@ -437,8 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     code a command exits with (``typer.Exit``).
     """
     if threading.current_thread() is threading.main_thread():  # from now on Ctrl-C is a KeyboardInterrupt
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGINT, _keyboard_interrupt)
     _state["interrupt_reported"] = False
+    _state["sigint"] = False
     try:
         code = app(args=argv, standalone_mode=False)
     except typer.Exit as exc:
@@ -456,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):  # the CLI framework's usage errors
             typer.echo(f"error: {_usage_line(exc)}", err=True)
             return exc.exit_code
-        if type(exc).__name__ == "Abort":  # click's Ctrl-C
+        if type(exc).__name__ == "Abort" or _state.get("sigint"):  # click's Ctrl-C, or one a C library swallowed
             return _interrupted()
         typer.echo(f"error: {one_line(exc)}", err=True)
         return 2

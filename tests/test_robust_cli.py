@@ -210,3 +210,21 @@ def test_ctrl_c_in_a_sweep_exits_130_and_keeps_what_finished(tmp_path):
     assert "Traceback" not in r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("interrupted: ") and "continue with --resume" in last, r.stderr[-2000:]
+
+
+def test_an_interrupt_a_compiled_library_turned_into_another_error_is_still_an_interrupt(monkeypatch, capsys):
+    """Ctrl-C inside a CasADi call can surface as e.g. an AttributeError: still exit 130, one line."""
+    import signal
+
+    import bondshift.cli as cli
+
+    def interrupted_inside_c(args, standalone_mode):
+        try:
+            cli._keyboard_interrupt(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            pass  # what a C library that catches it does ...
+        raise AttributeError("'NoneType' object has no attribute 'ravel'")  # ... and what follows
+
+    monkeypatch.setattr(cli, "app", interrupted_inside_c)
+    assert cli.main(["simulate"]) == 130
+    assert capsys.readouterr().err.strip() == "interrupted"
