@@ -434,10 +434,14 @@ class Gearbox:
         """``I_<member>`` [kg m^2]."""
         return sp.Symbol(f"I_{member}")
 
+    @cached_property
+    def held_members(self) -> frozenset[str]:
+        """Every member of a grounded shaft (they turn never and carry no inertia)."""
+        return frozenset(m for g in self.grounded for m in self.shaft_of(g))
+
     def has_inertia(self, member: str) -> bool:
         """Whether ``member`` carries an inertia element (not massless, not grounded)."""
-        grounded = {m for g in self.grounded for m in self.shaft_of(g)}
-        return member not in self.massless and member not in grounded
+        return member not in self.massless and member not in self.held_members
 
     def substitutions(self) -> dict[sp.Symbol, sp.Expr]:
         """``{symbol: value}`` of every ratio and inertia given as a value."""

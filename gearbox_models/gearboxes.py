@@ -14,6 +14,7 @@ Each library gearbox lives in its own module (:mod:`gearbox_models.seven_speed`,
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import cache, lru_cache
 from pathlib import Path
 
 from .gearbox import Gearbox
@@ -76,13 +77,9 @@ def load_gearbox(name_or_file: str | Path | Gearbox | None = None) -> Gearbox:
                               "file (.toml or .yaml)")
 
 
-_CACHE: dict[str, Gearbox] = {}
-
-
+@cache
 def _cached(name: str) -> Gearbox:
-    if name not in _CACHE:
-        _CACHE[name] = GEARBOXES[name]()
-    return _CACHE[name]
+    return GEARBOXES[name]()
 
 
 def as_gearbox(value: object = None) -> Gearbox:
@@ -100,17 +97,12 @@ def as_gearbox(value: object = None) -> Gearbox:
     if value is None or isinstance(value, (str, Path, Gearbox)):
         return load_gearbox(value)
     if isinstance(value, GearboxParameters):
-        from .seven_speed import seven_speed_gearbox
-
-        return _seven_speed_with(value, seven_speed_gearbox)
+        return _seven_speed_with(value)
     raise TypeError(f"expected a Gearbox, a gearbox name or file, or GearboxParameters, found {type(value).__name__}")
 
 
-def _seven_speed_with(params, factory) -> Gearbox:
-    key = ("seven-speed", params)
-    if key not in _BY_PARAMETERS:
-        _BY_PARAMETERS[key] = factory(params)
-    return _BY_PARAMETERS[key]
+@lru_cache(maxsize=64)
+def _seven_speed_with(params) -> Gearbox:
+    from .seven_speed import seven_speed_gearbox
 
-
-_BY_PARAMETERS: dict = {}
+    return seven_speed_gearbox(params)

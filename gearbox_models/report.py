@@ -93,9 +93,9 @@ def _rows(m: sp.Matrix) -> list[list[str]]:
 
 
 def gearbox_report(gearbox: Gearbox, locked: Iterable[str] = (), *, latex: bool = False, as_json: bool = False,
-                   summary: dict | None = None) -> str:
-    """The report as plain text, LaTeX (matrices) or JSON."""
-    derived = _model_and_slip_map(gearbox, locked)
+                   summary: dict | None = None, _derived=None) -> str:
+    """The report as plain text, LaTeX (matrices) or JSON (``summary``/``_derived``: already computed)."""
+    derived = _derived or _model_and_slip_map(gearbox, locked)
     s = summary or gearbox_summary(gearbox, locked, _derived=derived)
     if as_json:
         return json.dumps(s, indent=2)
@@ -141,7 +141,7 @@ def seven_speed_report(*, latex: bool = False, as_json: bool = False,
     derived = _model_and_slip_map(gb, ())
     summary = seven_speed_summary(params, derived)
     summary["thesis_comparison"] = comparison = thesis_comparison(*derived)
-    text = gearbox_report(gb, latex=latex, as_json=as_json, summary=summary)
+    text = gearbox_report(gb, latex=latex, as_json=as_json, summary=summary, _derived=derived)
     if as_json:
         return text
     text += "\n  (6th and R cannot meet the quoted values together with the others: the kinematics force them)"
