@@ -626,7 +626,7 @@ def write_cycle_files(result: CycleResult, document: Mapping[str, Any], out_dir:
     """Write the overview figure, ``cycle_shifts.csv`` and ``cycle.json``; return the paths.
 
     ``cycle.json`` is validated first; every file is replaced atomically
-    (:func:`bondshift.files.atomic_output`: a temporary file, then renamed).  The CSV has a
+    (:func:`codegen.files.atomic_output`: a temporary file, then renamed).  The CSV has a
     header of :data:`SHIFT_COLUMNS`, empty cells for missing metrics and ``true``/``false`` for ``completed``.
 
     Raises

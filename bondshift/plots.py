@@ -1212,7 +1212,7 @@ def save_figure(fig: Figure, stem_path: str | PathLike[str], *, dpi: int = DPI,
     The directory is created if needed.  The PNG is ``figsize * dpi`` pixels (no tight
     cropping); the SVG keeps text as ``<text>`` elements and carries no date, so it is
     reproducible and searchable.  Each file is written atomically
-    (:func:`bondshift.files.atomic_output`).
+    (:func:`codegen.files.atomic_output`).
 
     Parameters
     ----------

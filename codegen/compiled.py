@@ -37,7 +37,6 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +45,7 @@ from types import MappingProxyType
 import casadi as ca
 
 from .errors import CompilationError, CompilerNotFoundError
+from .files import atomic_output, write_text_atomic
 
 __all__ = [
     "DEFAULT_FLAGS",
@@ -244,7 +244,7 @@ def _build(source: str, stem: str, cache: Path, so_path: Path, compiler: str | N
     cc = find_compiler(compiler)
     cache.mkdir(parents=True, exist_ok=True)
     c_path = cache / f"{stem}.c"
-    _atomic_write(c_path, source)
+    write_text_atomic(c_path, source)
     _compile(cc, flags, c_path, so_path)
 
 
@@ -288,31 +288,18 @@ def cache_entry_problem(so_path: str | os.PathLike) -> str | None:
     return None
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def _compile(cc: str, flags: Sequence[str], c_path: Path, so_path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=so_path.parent, prefix=so_path.name + ".", suffix=".tmp")
-    os.close(fd)
-    cmd = [cc, *flags, "-o", tmp, str(c_path), "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
-    if proc.returncode != 0:
-        Path(tmp).unlink(missing_ok=True)
-        tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
-        raise CompilationError(
-            f"{Path(cc).name} failed (exit {proc.returncode}) on {c_path}:\n{tail}\n"
-            "check that the compiler works (e.g. 'gcc --version') or use compiled=False"
-        )
-    os.chmod(tmp, 0o755)
-    record = json.dumps({"size": Path(tmp).stat().st_size, "sha256": _digest(Path(tmp))})
-    os.replace(tmp, so_path)
-    _atomic_write(check_path(so_path), record)  # after the library: a sidecar vouches for a complete file
+    with atomic_output(so_path, mode=0o755) as tmp:
+        cmd = [cc, *flags, "-o", str(tmp), str(c_path), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
+        if proc.returncode != 0:
+            tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
+            raise CompilationError(
+                f"{Path(cc).name} failed (exit {proc.returncode}) on {c_path}:\n{tail}\n"
+                "check that the compiler works (e.g. 'gcc --version') or use compiled=False"
+            )
+        record = json.dumps({"size": tmp.stat().st_size, "sha256": _digest(tmp)})
+    write_text_atomic(check_path(so_path), record)  # after the library: a sidecar vouches for a complete file

@@ -56,7 +56,6 @@ import json
 import logging
 import os
 import stat
-import tempfile
 import weakref
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
@@ -67,6 +66,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 
 from .compiled import cache_root
+from .files import write_bytes_atomic
 
 if TYPE_CHECKING:
     from bondgraph import BondGraph
@@ -292,7 +292,7 @@ def _write(path: Path, fns: ModeFunctions) -> None:
         raise ValueError("only SX functions are cached")
     body = json.dumps(_body(fns), separators=(",", ":")).encode()
     head = f"{_FORMAT} {_VERSION} {len(body)} {hashlib.sha256(body).hexdigest()}\n".encode()
-    _write_atomically(path, head + body)
+    write_bytes_atomic(path, head + body, mode=0o600, folder_mode=0o700)
 
 
 def _read(path: Path) -> tuple[ModeFunctions | None, str]:
@@ -461,21 +461,6 @@ def store_values(kind: str, content: Any, value: Any, *, sources: Sequence[str |
                       separators=(",", ":"), allow_nan=False).encode()
     head = f"{_VALUES_FORMAT} {_VERSION} {len(body)} {hashlib.sha256(body).hexdigest()}\n".encode()
     try:
-        _write_atomically(path, head + body)
+        write_bytes_atomic(path, head + body, mode=0o600, folder_mode=0o700)
     except OSError as exc:
         _warn_once(f"derived-value cache: could not write {path} ({exc})")
-
-
-def _write_atomically(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -11,10 +11,11 @@ size.  In MATLAB: ``s = load('mode.mat'); sys = ss(s.A, s.B, s.C, s.D, 'StateNam
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from codegen.files import atomic_output
 
 from .atomic import check_target
 from .errors import ExportError, NotLinearModeError
@@ -95,12 +96,6 @@ def export_mat(target: ExportTarget, path: str | os.PathLike, *, dt: float | Non
         raise ExportError(f"{path}: a MATLAB file name ends in .mat")
     check_target(path, force)
     contents = mat_contents(target, dt)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        savemat(tmp, contents, format="5", do_compression=True, oned_as="column")
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    with atomic_output(path) as tmp:
+        savemat(str(tmp), contents, format="5", do_compression=True, oned_as="column")
     return path
