@@ -19,9 +19,10 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
+
+from .venvs import create, install_log, installer, python_of
 
 __all__ = ["ACADOS_PEER_PINS", "MPC_PEER_PINS", "ensure_mpc_venv", "run_mpc_peer"]
 
@@ -50,19 +51,14 @@ def ensure_mpc_venv(venv: Path | None = None, log=print, peer: str = "dompc") ->
         base = default_mpc_venv()
         venv = base.with_name(base.name + suffix)
     venv = Path(venv)
-    python = venv / "bin" / "python"
+    python = python_of(venv)
     probe = [str(python), "-c", check]
     if python.exists() and subprocess.run(probe, capture_output=True).returncode == 0:
         return python
-    logfile = venv.parent / f"{venv.name}-install.log"
+    logfile = install_log(venv)
     log(f"  installing the MPC peers ({', '.join(pins)}) into {venv} (log: {logfile}) ...")
-    with open(logfile, "a") as out:
-        def run(*cmd) -> bool:
-            out.write("$ " + " ".join(map(str, cmd)) + "\n")
-            out.flush()
-            return subprocess.run(list(map(str, cmd)), stdout=out, stderr=subprocess.STDOUT).returncode == 0
-
-        if not python.exists() and not run(sys.executable, "-m", "venv", venv):
+    with installer(venv) as run:
+        if not create(venv, run):
             log(f"  could not create {venv}; see {logfile}")
             return None
         if not run(python, "-m", "pip", "install", "--disable-pip-version-check", "-q", *pins):

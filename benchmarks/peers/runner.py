@@ -22,6 +22,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .venvs import create, install_log, installer, python_of
+
 __all__ = ["PEERS", "PeerResult", "default_venv", "ensure_venv", "run_case", "run_peers"]
 
 HERE = Path(__file__).resolve().parent
@@ -70,7 +72,7 @@ def default_venv() -> Path:
 
 
 def _python(venv: Path) -> Path:
-    return venv / "bin" / "python"
+    return python_of(venv)
 
 
 def _installed(python: Path) -> dict[str, str]:
@@ -96,15 +98,10 @@ def ensure_venv(venv: Path, log=print) -> tuple[Path | None, dict[str, str]]:
     wanted = {p.dist: p.pin for p in PEERS}
     if all(have.get(d, "").startswith(v) for d, v in wanted.items()):
         return python, have
-    logfile = venv.parent / f"{venv.name}-install.log"
+    logfile = install_log(venv)
     log(f"installing the peer tools into {venv} (log: {logfile}) ...")
-    with open(logfile, "a") as out:
-        def run(*cmd) -> bool:
-            out.write("$ " + " ".join(map(str, cmd)) + "\n")
-            out.flush()
-            return subprocess.run(list(map(str, cmd)), stdout=out, stderr=subprocess.STDOUT).returncode == 0
-
-        if not python.exists() and not run(sys.executable, "-m", "venv", venv):
+    with installer(venv) as run:
+        if not create(venv, run):
             log(f"could not create the virtual environment {venv}; see {logfile}")
             return None, {}
         pip = [python, "-m", "pip", "install", "--disable-pip-version-check", "-q"]
