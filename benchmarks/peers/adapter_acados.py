@@ -42,6 +42,7 @@ import tempfile
 import time
 
 import numpy as np
+from _mpc_loop import closed_loop
 
 
 def _setup_env() -> str:
@@ -150,10 +151,8 @@ def main(path: str) -> int:
     with open(path) as fh:
         p = json.load(fh)
     version = _setup_env()
-    M = {k: np.array(v, dtype=float) for k, v in p["matrices"].items()}
     Np = int(p["Np"])
     refs = np.array(p["references"], dtype=float)  # (samples, Np, ny): rows y_{k+1} .. y_{k+Np}
-    d = np.array(p["d"], dtype=float)
     with tempfile.TemporaryDirectory(prefix="bench_mpc_acados_") as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)  # acados_template writes a few files into the working directory too
@@ -163,46 +162,27 @@ def main(path: str) -> int:
         finally:
             os.chdir(cwd)
         build_s = time.perf_counter() - t0
-        Aa, Ba, Bda = M["Aa"], M["Ba"], M["Bda"]
-        L, Cm, Dm = M["L"], M["Cm"], M["Dm"]
-        PA, PB, PBd, PC = M["plant_A"], M["plant_Bu"], M["plant_Bd"], M["plant_C"]
-        ramp = np.array(p["ramp"], dtype=float)
         ystage = [np.zeros(len(cy) + 1) for _ in range(Np)]
-        times, solver_times, errs, failures = [], [], [], 0
-        for run in range(int(p["runs"]) + 1):  # the first run warms up (not timed)
-            solver.reset()
-            xp = np.array(p["x_plant0"], dtype=float)
-            xo = np.array(p["x_obs0"], dtype=float)
-            uk = np.array(p["u0"], dtype=float)
-            yk = PC @ xp
-            for k in range(len(refs)):
-                ref = refs[k][:, cy] - yoff  # (Np, weighted outputs)
-                t0 = time.perf_counter()
-                xf = xo + L @ (yk - Cm @ xo - Dm @ d)
-                x0 = np.r_[xf, uk]
-                solver.set(0, "lbx", x0)
-                solver.set(0, "ubx", x0)
-                for i in range(1, Np):  # node i weighs y_{k+i}: the preview's row i - 1
-                    ystage[i][:-1] = ref[i - 1]
-                    solver.cost_set(i, "yref", ystage[i])
-                solver.cost_set(Np, "yref", ref[Np - 1])
-                status = solver.solve()
-                uk = uk + solver.get(0, "u")
-                xo = Aa @ xf + Ba @ uk + Bda @ d
-                t1 = time.perf_counter()
-                if status != 0:
-                    failures += run > 0
-                if run:
-                    solver_times.append(float(np.ravel(solver.get_stats("time_tot"))[0]))
-                xp = PA @ xp + PB @ uk + PBd @ d
-                yk = PC @ xp
-                if run:
-                    times.append(t1 - t0)
-                    if run == 1 and k < 45:
-                        errs.append(yk[0] - ramp[k])
-        del solver
-    print(json.dumps({"times": times, "track_rms": float(np.sqrt(np.mean(np.square(errs)))), "failures": failures,
-                      "version": f"{version} (HPIPM, SQP_RTI)", "build_s": build_s, "solver_times": solver_times}))
+        solver_times = []
+
+        def solve(k, xf, uk, timed):
+            ref = refs[k][:, cy] - yoff  # (Np, weighted outputs)
+            x0 = np.r_[xf, uk]
+            solver.set(0, "lbx", x0)
+            solver.set(0, "ubx", x0)
+            for i in range(1, Np):  # node i weighs y_{k+i}: the preview's row i - 1
+                ystage[i][:-1] = ref[i - 1]
+                solver.cost_set(i, "yref", ystage[i])
+            solver.cost_set(Np, "yref", ref[Np - 1])
+            status = solver.solve()
+            if timed:
+                solver_times.append(float(np.ravel(solver.get_stats("time_tot"))[0]))
+            return uk + solver.get(0, "u"), status == 0
+
+        result = closed_loop(p, solve, lambda xo, uk: solver.reset())
+        solver = None  # released before its folder is removed
+    print(json.dumps({**result, "version": f"{version} (HPIPM, SQP_RTI)", "build_s": build_s,
+                      "solver_times": solver_times}))
     return 0
 
 

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 import warnings
 
 import numpy as np
+from _mpc_loop import closed_loop
 
 
 def main(path: str) -> int:
@@ -75,35 +75,18 @@ def main(path: str) -> int:
     ctl.set_tvp_fun(tvp_fun)
     ctl.setup()
 
-    L, Cm, Dm = A["L"], A["Cm"], A["Dm"]
-    PA, PB, PBd, PC = A["plant_A"], A["plant_Bu"], A["plant_Bd"], A["plant_C"]
-    ramp = np.array(p["ramp"], dtype=float)
-    times, errs, failures = [], [], 0
-    for run in range(int(p["runs"]) + 1):  # the first run warms up (not timed)
-        xp = np.array(p["x_plant0"], dtype=float)
-        xo = np.array(p["x_obs0"], dtype=float)
-        uk = np.array(p["u0"], dtype=float)
+    def reset(xo, uk):
         ctl.x0 = xo.copy()
         ctl.u0 = uk.copy()
         ctl.set_initial_guess()
-        yk = PC @ xp
-        for k in range(len(refs)):
-            state["k"] = k
-            t0 = time.perf_counter()
-            xf = xo + L @ (yk - Cm @ xo - Dm @ d)
-            uk = np.asarray(ctl.make_step(xf.reshape(-1, 1)), dtype=float).ravel()
-            xo = A["Aa"] @ xf + A["Ba"] @ uk + A["Bda"] @ d
-            t1 = time.perf_counter()
-            if not ctl.solver_stats.get("success", True):
-                failures += run > 0
-            xp = PA @ xp + PB @ uk + PBd @ d
-            yk = PC @ xp
-            if run:
-                times.append(t1 - t0)
-                if run == 1 and k < 45:
-                    errs.append(yk[0] - ramp[k])
-    print(json.dumps({"times": times, "track_rms": float(np.sqrt(np.mean(np.square(errs)))), "failures": failures,
-                      "version": f"do-mpc {do_mpc.__version__}, casadi {ca.__version__} (IPOPT)"}))
+
+    def solve(k, xf, uk, timed):
+        state["k"] = k
+        u = np.asarray(ctl.make_step(xf.reshape(-1, 1)), dtype=float).ravel()
+        return u, bool(ctl.solver_stats.get("success", True))
+
+    result = closed_loop(p, solve, reset)
+    print(json.dumps({**result, "version": f"do-mpc {do_mpc.__version__}, casadi {ca.__version__} (IPOPT)"}))
     return 0
 
 
