@@ -33,20 +33,7 @@ import sympy as sp
 from bondgraph import TF, Builder, C, I, OneJunction, R, Se
 from bondgraph.drawing import to_dot
 from bondgraph.library import mass_spring_damper, two_inertias_geared
-
-
-def show_math(tex: str) -> None:
-    """Render LaTeX under Jupyter (IPython's ``Math``); a plain run (the tests) prints it."""
-    try:
-        from IPython import get_ipython
-        from IPython.display import Math, display
-    except ImportError:  # no IPython, or the docs' runner (it keeps the text)
-        print(tex)
-        return
-    if get_ipython() is None:
-        print(tex)
-        return
-    display(Math(tex))
+from bondshift.display import show_math
 
 # %% [markdown]
 # ## 1.1 The mass-spring-damper

@@ -32,6 +32,7 @@ from collections import Counter
 
 import sympy as sp
 
+from bondshift.display import show_math
 from gearbox_models.fit import fit_ratios, fit_tooth_counts
 from gearbox_models.modes import analyse_mode, default_gearbox, slip_speed_names, slip_speed_outputs
 from gearbox_models.parameters import DEFAULT_GEARBOX
@@ -42,19 +43,6 @@ from gearbox_models.shift_table import analyse_gear
 
 GEARS = tuple(SHIFT_TABLE)
 
-
-def show_math(tex: str) -> None:
-    """Render LaTeX under Jupyter (IPython's ``Math``); a plain run (the tests) prints it."""
-    try:
-        from IPython import get_ipython
-        from IPython.display import Math, display
-    except ImportError:  # no IPython, or the docs' runner (it keeps the text)
-        print(tex)
-        return
-    if get_ipython() is None:
-        print(tex)
-        return
-    display(Math(tex))
 
 # %% [markdown]
 # ## 3.1 Causality: three states, three inertias in derivative causality

@@ -52,6 +52,7 @@ from matplotlib.figure import Figure
 from bondshift import experiments as ex
 from bondshift.compare import CONTROLLERS as COMPARE_CONTROLLERS
 from bondshift.compare import TARGET_SIGNAL, compare
+from bondshift.display import show
 from bondshift.plots import CONTROLLER_COLOURS, PHASE_COLOURS, ShiftSignals, overlay, save_figure
 from bondshift.scenarios import ShiftScenario, full_load_limit
 from gearbox_models.shift_table import shift_elements_of_shift
@@ -61,22 +62,6 @@ from shift_control.tunings import MIMO_MPC_TUNING, MIMO_TRAJECTORY, MPC_TUNING, 
 from simulator.metrics import friction_energy, jerk, peak_abs
 
 T_TARGET = 0.4  # target speed-phase duration [s] of every controller
-
-
-def show(fig: Figure) -> None:
-    """Display ``fig`` inline under Jupyter/IPython; a plain script (the test) only saves it."""
-    try:
-        from IPython import get_ipython
-        from IPython.display import display
-    except ImportError:  # no IPython: run as a script
-        return
-    ip = get_ipython()
-    if ip is not None:
-        # a Figure made without pyplot shows as "<Figure size ...>" text until the inline backend is
-        # active; importing pyplot alone does not activate it (the docs' runner has no magics)
-        if hasattr(ip, "run_line_magic"):
-            ip.run_line_magic("matplotlib", "inline")
-        display(fig)
 
 
 # %% [markdown]

@@ -41,27 +41,12 @@ from matplotlib.figure import Figure
 
 from bondshift.cycle import PROFILES, CycleSettings, profile, run_cycle
 from bondshift.cycle_command import SHIFT_TYPES, cycle_document, cycle_figure, validate_cycle
+from bondshift.display import show
 from bondshift.plots import CYCLE_FIGSIZE, DPI, save_figure
 from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 from shift_control.strategy import default_schedule, output_speed_from_vehicle, vehicle_speed_from_output
 
 OUT = Path(tempfile.mkdtemp(prefix="bondshift-nb05-"))  # figures go to a temporary directory
-
-
-def show(fig: Figure) -> None:
-    """Display ``fig`` inline under Jupyter/IPython; a plain script (the test) only saves it."""
-    try:
-        from IPython import get_ipython
-        from IPython.display import display
-    except ImportError:  # no IPython: run as a script
-        return
-    ip = get_ipython()
-    if ip is not None:
-        # a Figure made without pyplot shows as "<Figure size ...>" text until the inline backend is
-        # active; importing pyplot alone does not activate it (the docs' runner has no magics)
-        if hasattr(ip, "run_line_magic"):
-            ip.run_line_magic("matplotlib", "inline")
-        display(fig)
 
 
 schedule = default_schedule()  # derives the seven forward gears once (a few seconds)
