@@ -41,8 +41,10 @@ Shift events of a real drive:
 * **change of mind**: when the driver's pedal moves by more than ``change_of_mind_pedal``
   from the pedal the shift was planned for (or the brake is pressed during a power-on shift)
   and the schedule then wants another gear, a shift still in its ``PREP`` phase (the oncoming
-  element filling, the offgoing one still locked) is **aborted** and the old gear held; a
-  shift past ``PREP`` is **re-targeted**: its controller finishes it (never two elements left
+  element filling, the offgoing one still locked), or in the torque phase of a torque-speed
+  sequence while the offgoing element is still locked (the old gear has not slipped: braking
+  in a coast upshift), is **aborted** and the old gear held; a
+  shift past that point is **re-targeted**: its controller finishes it (never two elements left
   slipping without control), and the shift to the new target starts at once after it.
 
 The TCU's **thermal protection**: before a shift starts, the acting pack's allowed slip
@@ -348,10 +350,12 @@ class DriveSupervisor:
         self._remember(t, pedal)
         w_out = v * self._fd / self._rw  # output_speed_from_vehicle(v, p.final_drive_ratio, p.wheel_radius)
         if self.active is None:
-            self._lockup(pedal, v)
+            self._lockup(pedal, v, w_e)
             self._maybe_start(t, pedal, brake, w_out, meas, held)
         else:
-            self._change_of_mind(t, pedal, brake, w_out)
+            self._change_of_mind(t, pedal, brake, w_out, meas.locked)
+            if self.lockup_wanted and not self.lockup.engine_allows(w_e / rpm(1.0), True):
+                self.lockup_wanted = False  # the engine floor holds during a shift too (LockupSchedule)
         if self.active is not None:
             rec = self.active
             if getattr(rec, "lockup_open", False):  # the controller reads the input torque through the converter
@@ -395,8 +399,9 @@ class DriveSupervisor:
         return Command({"pedal": p_engine, "tau_int": tau_int, "grade": float(self.grade(t))}, caps)
 
     # ---------------------------------------------------------------------------- pieces
-    def _lockup(self, pedal: float, v: float) -> None:
-        self.lockup_wanted = self.lockup.closed(self.gear, 3.6 * v, pedal, self.lockup_wanted)
+    def _lockup(self, pedal: float, v: float, w_e: float) -> None:
+        self.lockup_wanted = (self.lockup.closed(self.gear, 3.6 * v, pedal, self.lockup_wanted)
+                              and self.lockup.engine_allows(w_e / rpm(1.0), self.lockup_wanted))
 
     def _hold_capacities(self) -> dict[str, float]:
         caps = self._holding.get(self.gear)
@@ -521,7 +526,18 @@ class DriveSupervisor:
         ctl = self.active.controller
         return ctl.machine.phase if hasattr(ctl, "machine") else ctl.phase
 
-    def _change_of_mind(self, t: float, pedal: float, brake: float, w_out: float) -> None:
+    def _abortable(self, locked: frozenset[str]) -> bool:
+        """Whether the active shift can still give the old gear back: in ``PREP``, or in a torque phase (TSS)
+        while its offgoing element is still locked (the oncoming one is released, the old gear never slipped)."""
+        phase = self._phase()
+        if phase in (Phase.PREP, None):
+            return True
+        plan = getattr(self.active.controller, "plan", None)
+        return (phase is Phase.TORQUE and plan is not None and plan.torque_first
+                and GEARBOX_PREFIX + plan.offgoing in locked)
+
+    def _change_of_mind(self, t: float, pedal: float, brake: float, w_out: float,
+                        locked: frozenset[str] = frozenset()) -> None:
         rec = self.active
         braking_on_power = brake > 0.0 and rec.shift_type in ("POUS", "PODS")
         if abs(pedal - rec.pedal) <= self.s.change_of_mind_pedal and not braking_on_power:
@@ -532,10 +548,11 @@ class DriveSupervisor:
         if wanted == rec.to_gear:
             return
         rec.changed_mind = True
-        if self._phase() in (Phase.PREP, None):
+        if self._abortable(locked):
             rec.end = t
             rec.outcome = "aborted"
-            self.events.append(DriveEvent(t, "abort", rec.index, f"{rec.from_gear}->{rec.to_gear} aborted in PREP "
+            self.events.append(DriveEvent(t, "abort", rec.index, f"{rec.from_gear}->{rec.to_gear} aborted in "
+                                          f"{self._phase() or Phase.PREP} "
                                           f"(pedal {rec.pedal:.2f} -> {pedal:.2f}); gear {rec.from_gear} held"))
             self._close(t, keep_gear=True)
             self.pending = wanted if wanted != self.gear else None

@@ -306,6 +306,13 @@ class LockupSchedule:
     ``open_pedal`` (a kick-down opens it).  Values [E]: closing from about 1200-1500 rpm in 2nd
     at light pedal, usual for a lock-up strategy that favours economy.
 
+    Whatever the speed, it opens when the engine falls below ``min_engine_rpm`` and closes again
+    only above ``min_engine_rpm + engine_hysteresis_rpm`` (:meth:`engine_allows`); the drive
+    applies that floor during a shift too (when the schedule is otherwise frozen), so a locked
+    converter never carries the engine towards its stall limit, e.g. under hard braking in the
+    middle of a shift.  [E] 900 rpm: above the warm idle in drive, below the engine speeds of a
+    light-pedal cruise in top gear.
+
     Attributes
     ----------
     min_gear : int
@@ -318,6 +325,10 @@ class LockupSchedule:
         Pedal above which it opens [-].
     close_rate, open_rate : float
         Capacity ramps of engagement and release [N m/s].
+    min_engine_rpm : float
+        Engine speed below which it opens [rpm].
+    engine_hysteresis_rpm : float
+        Margin above ``min_engine_rpm`` needed to close it again [rpm].
     """
 
     min_gear: int = 2
@@ -326,13 +337,21 @@ class LockupSchedule:
     open_pedal: float = 0.9
     close_rate: float = 1500.0
     open_rate: float = 15000.0
+    min_engine_rpm: float = 900.0
+    engine_hysteresis_rpm: float = 200.0
 
     def __post_init__(self):
         v0, v1 = self.close_kmh
         if not (0 <= v0 <= v1 and self.hysteresis_kmh >= 0 and self.close_rate > 0 and self.open_rate > 0
-                and 0 < self.open_pedal <= 1):
+                and 0 < self.open_pedal <= 1 and self.min_engine_rpm >= 0 and self.engine_hysteresis_rpm >= 0):
             raise ValueError(f"invalid lock-up schedule {self!r}: need 0 <= close_kmh[0] <= close_kmh[1], "
-                             "hysteresis >= 0, positive ramps, open_pedal in (0, 1]")
+                             "hysteresis >= 0, positive ramps, open_pedal in (0, 1], min_engine_rpm >= 0 and "
+                             "engine_hysteresis_rpm >= 0")
+
+    def engine_allows(self, engine_rpm: float, closed_now: bool) -> bool:
+        """Whether the engine speed [rpm] lets the lock-up be (or stay, with ``closed_now``) closed."""
+        floor = self.min_engine_rpm if closed_now else self.min_engine_rpm + self.engine_hysteresis_rpm
+        return engine_rpm >= floor
 
     def closed(self, gear: str, speed_kmh: float, pedal: float, closed_now: bool) -> bool:
         """Whether the lock-up clutch should be closed.
@@ -606,7 +625,8 @@ class VehicleController:
         pedal, brake = min(1.0, max(0.0, float(pedal))), min(1.0, max(0.0, float(brake)))
         if pedal > 0.0 and brake > 0.0:
             raise ValueError(f"the driver pressed pedal {pedal:.3f} and brake {brake:.3f} at once at t = {t:.3f} s")
-        self._lockup_wanted = self.lockup.closed(self.gear, kmh(state.speed), pedal, self._lockup_wanted)
+        self._lockup_wanted = (self.lockup.closed(self.gear, kmh(state.speed), pedal, self._lockup_wanted)
+                               and self.lockup.engine_allows(w_e / rpm(1.0), self._lockup_wanted))
         if self._lockup_wanted:
             self.lockup_capacity = min(LOCKUP_CAPACITY, self.lockup_capacity + self.lockup.close_rate * self.dt)
         else:

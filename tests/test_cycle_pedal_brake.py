@@ -64,3 +64,28 @@ def test_a_brake_profile_needs_drive_settings_and_a_profile_driver_needs_a_brake
         run_drive(load_profile_csv(plain), "pid")
     with pytest.raises(ValueError, match="has no brake column"):
         ProfileDriver(load_profile_csv(plain))
+
+
+BRAKE_AFTER_RELEASE = """time_s,pedal,brake
+0,0.3,0
+8,0.3,0
+8.3,0,0
+8.6,0,0.6
+15,0,0.6
+"""
+
+
+def test_braking_hard_right_after_a_release_neither_stalls_nor_fails_a_shift(tmp_path):
+    """Released at 8.3 s, braked at 0.6 from 8.6 s: the coast upshift the release starts (a TSS 3->4 at
+    little drag) is aborted in its torque phase (the offgoing element still locked), the lock-up opens at
+    the engine floor whatever the shift does, and the car stops with no stall and no failed shift."""
+    f = tmp_path / "brake-after-release.csv"
+    f.write_text(BRAKE_AFTER_RELEASE)
+    run = run_cycle(f, "pid")
+    res = run.results
+    assert float(np.min(res["w_engine_rpm"])) > 400.0  # the stall limit (it stalled at 9.96 s before)
+    assert not [s for s in run.shifts if s["outcome"] not in ("completed", "aborted")], run.shifts
+    assert all(s["completed"] for s in run.shifts if s["outcome"] == "completed"), run.shifts
+    aborted = [e for e in run.events if e.kind == "abort" and "3->4 aborted in TORQUE" in e.detail]
+    assert aborted, run.events
+    assert np.all(np.abs(res["v_kmh"][res.time >= 14.5]) < 0.05)  # stopped
