@@ -127,16 +127,69 @@ def parse_variations(items: Sequence[str] | Mapping[str, float]) -> dict[str, fl
     return out
 
 
-def _shift_scenario(shift: str) -> ShiftScenario:
-    from .experiments import NOMINAL
+def shift_scenario(shift: str = "3-4", shift_type: str | None = None, *, speed: float | None = None,
+                   torque: float | None = None, pedal: float | None = None, gearbox: str = "") -> ShiftScenario:
+    """The scenario of a sequence: the shift ``FROM-TO`` of ``gearbox`` at its operating point.
+
+    The operating point is ``speed`` [rpm] with ``torque`` [N m] or ``pedal`` [-] (0: coasting,
+    a power-off shift) when given; else that of the shift type's first point in experiment 6
+    (:data:`bondshift.results.POINTS`: POUS 2500 rpm / 250 N m, the thesis' point; PODS
+    2000 rpm / 200 N m; PFUS 2500 rpm and PFDS 1500 rpm coasting), the type being ``shift_type``
+    or, without it, the power-on type of the direction.  The type is then inferred from the
+    operating point as ``bondshift compare`` does (:attr:`ShiftScenario.shift_type`); a
+    ``shift_type`` that the operating point does not give is refused.  The simulated time is
+    :func:`bondshift.shift_types.simulated_duration` plus the :data:`T_START` s watched before the shift.
+
+    Raises
+    ------
+    AdaptError
+        For a malformed shift, an unknown type, ``torque`` with ``pedal``, a pedal outside 0..1,
+        or a type the operating point contradicts; the scenario's own errors (unknown gear, not a
+        single swap, a torque the engine cannot have) as they are.
+    """
+    from gearbox_models.powertrain import engine_torque_at
+    from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN, rpm
+    from shift_control.phases import ShiftType
+
+    from .results import POINTS
+    from .shift_types import simulated_duration
 
     a, sep, b = str(shift).partition("-")
-    if not sep:
-        raise AdaptError(f"--shift {shift!r}: expected FROM-TO, e.g. 3-4")
-    if (a, b) != ("3", "4"):
-        raise AdaptError(f"--shift {shift}: only the 3-4 power-on upshift is adapted so far (the other shifts wait "
-                         "for the shift-control issue's controllers)")
-    return NOMINAL
+    if not sep or not a or not b:
+        raise AdaptError(f"--shift {shift!r}: expected FROM-TO, e.g. 3-4 or 5-4")
+    kind = None
+    if shift_type is not None:
+        try:
+            kind = ShiftType(str(shift_type).upper())
+        except ValueError:
+            raise AdaptError(f"--type {shift_type!r}: expected one of "
+                             f"{', '.join(t.value for t in ShiftType)}") from None
+    if torque is not None and pedal is not None:
+        raise AdaptError("--pedal and --torque both set the engine torque: give one of them")
+    if pedal is not None and not (isinstance(pedal, (int, float)) and math.isfinite(pedal) and 0.0 <= pedal <= 1.0):
+        raise AdaptError(f"--pedal must be in 0..1 (0: pedal released, a power-off shift), found {pedal!r}")
+    up = ShiftScenario(a, b, gearbox=gearbox).upshift
+    if kind is not None and kind.is_upshift != up:
+        word = {True: "an upshift", False: "a downshift"}
+        raise AdaptError(f"--type {kind.value}: the shift {a}-{b} is {word[up]}, {kind.value} {word[kind.is_upshift]}; "
+                         f"{word[up]}'s types are {', '.join(t.value for t in ShiftType if t.is_upshift == up)}")
+    if kind is None and torque is None and pedal is None:
+        kind = ShiftType.POUS if up else ShiftType.PODS
+    point = POINTS[kind][0] if kind is not None else None
+    rpm_ = float(speed) if speed is not None else (point.engine_speed_rpm if point is not None else 2500.0)
+    if pedal is not None:
+        torque = float(engine_torque_at(float(pedal), rpm(rpm_), DEFAULT_POWERTRAIN))
+    if torque is None and point is not None and (speed is None or point.engine_torque is not None):
+        torque = point.engine_torque
+    if torque is None:  # a power-off type's point: coasting
+        sc = ShiftScenario.coasting(a, b, rpm_, gearbox=gearbox)
+    else:
+        sc = ShiftScenario(a, b, rpm_, float(torque), gearbox=gearbox)
+    if kind is not None and sc.shift_type is not kind:
+        raise AdaptError(f"--type {kind.value}: the shift {a}-{b} at {rpm_:g} rpm and {sc.engine_torque:.1f} N m is a "
+                         f"{sc.shift_type.value}; give --pedal 0 for a power-off shift, a positive --torque for a "
+                         "power-on one, or no --type")
+    return replace(sc, duration=round(simulated_duration(sc) + T_START - 0.1, 2))
 
 
 def plant_for(base: ShiftScenario, variations: Mapping[str, float], index: int, shifts: int) -> ShiftScenario:
@@ -192,21 +245,63 @@ def _defaults(kind: str, scenario: ShiftScenario, duration: float) -> dict:
             "torque_time": getattr(getattr(ctl, "s", None), "torque_time", None)}
 
 
+class PedalDriver:
+    """The driver's pedal over a shift, around the TCU stack: a step to ``pedal`` at ``time_s``, read by the TCU.
+
+    Every sample the measurement the stack sees gets the pedal sensor's reading (signal
+    ``"pedal"``, what :class:`~shift_control.estimation.EstimatingController` watches), and the
+    command's pedal is the driver's: ``initial`` before ``time_s`` [s], ``pedal`` from it on (None:
+    no change).  A change inside a shift is the disturbance a TCU must not learn from.
+    """
+
+    def __init__(self, inner, initial: float, time_s: float = math.inf, pedal: float | None = None):
+        self.inner, self.initial, self.time_s, self.pedal = inner, float(initial), float(time_s), pedal
+
+    def at(self, t: float) -> float:
+        """The driver's pedal at ``t`` [s]."""
+        return self.initial if self.pedal is None or t < self.time_s - 1e-9 else float(self.pedal)
+
+    def __call__(self, meas):
+        """One sample: the pedal read into the measurement and set in the command."""
+        from simulator import Command, Measurement
+
+        p = self.at(float(meas.time))
+        cmd = self.inner(Measurement(meas.time, {**meas.signals, "pedal": p}, meas.locked))
+        return Command({**cmd.inputs, "pedal": p}, cmd.capacity)
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
+def tcu_view(plant: ShiftScenario) -> ShiftScenario:
+    """What the TCU's models know of ``plant``: the same shift and operating point without the variations."""
+    return replace(plant, friction_scale=1.0, actuator_lag_scale=1.0, friction_spread=0.0, fill_volume_scale=1.0,
+                   torque_estimate_scale=1.0, speed_noise_rpm=0.0, seed=0)
+
+
 def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration: float, base: dict,
-               noise_rpm: float) -> tuple[dict, object, str]:
+               noise_rpm: float, pedal_change: tuple[float, float] | None = None,
+               pedal_sensor: bool = True) -> tuple[dict, object, str]:
+    """One shift of the TCU stack on ``plant``; ``pedal_change`` = (time after the shift starts [s], pedal).
+
+    Without ``pedal_sensor`` the TCU does not read the pedal: a disturbed shift is then caught by the
+    outlier rule or not at all.
+    """
     from .experiments import _extra_metrics, plan_for
+    from .scenarios import SensedController
 
     told = plant.engine_torque * plant.torque_estimate_scale
-    key = cell_key(plant.from_gear, plant.to_gear, told, plant.engine_speed_rpm)  # the TCU's own signal
+    nominal_view = tcu_view(plant)
+    key = cell_key(plant.from_gear, plant.to_gear, told, plant.engine_speed_rpm,  # the TCU's own signal
+                   shift_type=nominal_view.shift_type.value)
     cell = state.cell(key)
-    nominal_view = ShiftScenario(from_gear=plant.from_gear, to_gear=plant.to_gear,
-                                 engine_speed_rpm=plant.engine_speed_rpm, grade=plant.grade, dt=plant.dt,
-                                 duration=plant.duration, friction=plant.friction, params=plant.params)
     full = _full_load(nominal_view)
     pedal = plant.pedal  # the driver's
+    power_on = nominal_view.shift_type.power_on
 
     def belief(torque: float) -> ShiftScenario:
-        return replace(nominal_view, engine_torque=min(max(float(torque), 1.0), full))
+        # power-on: planned for the torque the TCU believes; power-off: the pedal is released, the plan the coast's
+        return replace(nominal_view, engine_torque=min(max(float(torque), 1.0), full)) if power_on else nominal_view
 
     first = belief(told * cell.torque_bias)
     plan = plan_for(first)
@@ -215,12 +310,15 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
                                   prior_std=(max(std, 0.05), max(std, 0.05)),
                                   settings=EstimatorSettings(speed_noise=max(noise_rpm, 0.5) * math.pi / 30))
     ctl = EstimatingController(
-        _tcu_controller(kind, first, pedal, duration, cell, base), est, offgoing_gain=cell.offgoing_gain,
+        _tcu_controller(kind, first, pedal, duration, cell, base), est, other_gain=cell.offgoing_gain,
         output_speed=output_speed_signal(plant.params.gearbox),
         expected_kiss_s=DEFAULT_ACTUATOR.fill_time + DEFAULT_ACTUATOR.dead_time + plant.dt,
-        factory=lambda torque: _tcu_controller(kind, belief(torque), pedal, duration, cell, base),
-        replan_time=T_START - plant.dt)
-    run = run_shift(plant, ctl, kind)
+        factory=(lambda torque: _tcu_controller(kind, belief(torque), pedal, duration, cell, base)) if power_on
+        else None, replan_time=T_START - plant.dt, pedal_signal="pedal" if pedal_sensor else None)
+    at, new_pedal = pedal_change if pedal_change is not None else (math.inf, None)
+    # the sensors' errors inside, the driver (and the TCU's pedal sensor) outside: the scenario's own sensing off
+    stack = PedalDriver(SensedController(ctl, plant, pedal), pedal, T_START + at, new_pedal)
+    run = run_shift(replace(plant, torque_estimate_scale=1.0, speed_noise_rpm=0.0), stack, kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl.inner))
     final = final_locked(run)
@@ -228,6 +326,7 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
     m["completed"] = bool(GEARBOX_PREFIX + plan.oncoming in final and GEARBOX_PREFIX + plan.offgoing not in final)
     m["_run"], m["_estimator"] = run, est
     m["phase_timeouts"] = int(inner.machine.timeouts)
+    m["pedal_moved"] = ctl.pedal_moved
     return m, ctl.observation(), key
 
 
@@ -248,14 +347,22 @@ def _row(m: Mapping) -> dict:
 
 
 def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Sequence[str] = (), shifts: int = 10, *,
-                 adapt: bool = True, shift: str = "3-4", duration: float = 0.4, state: AdaptationState | None = None,
-                 nominal: dict | None = None, keep_runs: bool = False) -> dict:
+                 adapt: bool = True, shift: str = "3-4", scenario: ShiftScenario | None = None,
+                 duration: float = 0.4, state: AdaptationState | None = None, nominal: dict | None = None,
+                 keep_runs: bool = False, pedal_changes: Mapping[int, tuple[float, float]] | None = None,
+                 pedal_sensor: bool = True) -> dict:
     """``shifts`` consecutive shifts of ``kind`` on the varied plant, learning between them when ``adapt``.
+
+    ``scenario`` is the shift and operating point (:func:`shift_scenario`; default that of
+    ``shift``); ``pedal_changes`` maps a shift's number (1-based) to ``(time_s, pedal)``: the
+    driver moves the pedal to ``pedal`` ``time_s`` [s] after that shift starts (:class:`PedalDriver`);
+    with ``pedal_sensor`` the TCU reads the pedal and never learns from a shift in which it moved.
 
     Returns
     -------
     dict
-        ``controller``, ``shift``, ``variations``, ``adapt``, ``nominal`` (:data:`ROW_KEYS` of the
+        ``controller``, ``shift``, ``type``, ``engine_speed_rpm``, ``engine_torque`` (the operating
+        point), ``variations``, ``adapt``, ``nominal`` (:data:`ROW_KEYS` of the
         same stack on the nominal plant), ``shifts`` (per shift: :data:`ROW_KEYS`, ``friction_scale``
         of the plant, ``estimate`` (``torque_bias``, ``friction_gain`` at the end of the shift),
         ``update`` (``accepted``, ``reason``), ``cell`` (the learnt values after it)), ``state`` (the
@@ -270,7 +377,13 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
     var = parse_variations(variations)
     if isinstance(shifts, bool) or not isinstance(shifts, int) or not 1 <= shifts <= 200:
         raise AdaptError(f"--shifts must be an integer in [1, 200], found {shifts!r}")
-    base_scenario = _shift_scenario(shift)
+    base_scenario = scenario if scenario is not None else shift_scenario(shift)
+    changes = dict(pedal_changes or {})
+    for n, change in changes.items():
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= shifts:
+            raise AdaptError(f"pedal change of shift {n!r}: the shifts are numbered 1..{shifts}")
+        if not (len(change) == 2 and 0.0 <= change[0] and 0.0 <= change[1] <= 1.0):
+            raise AdaptError(f"pedal change of shift {n}: expected (time_s >= 0, pedal in 0..1), found {change!r}")
     gearbox = base_scenario.params.gearbox.name
     state = state if state is not None else AdaptationState(gearbox=gearbox)
     if state.gearbox != gearbox:
@@ -284,11 +397,13 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
     for i in range(shifts):
         plant = plant_for(base_scenario, var, i, shifts)
         m, obs, key = _one_shift(kind, plant, state if adapt else AdaptationState(gearbox=gearbox), duration, base,
-                                 noise)
+                                 noise, changes.get(i + 1), pedal_sensor)
         row = _row(m)
         row.update(index=i + 1, friction_scale=plant.friction_scale, cell_key=key,
                    estimate={"torque_bias": obs.torque_bias, "friction_gain": obs.friction_gain,
-                             "fill_delay_s": obs.fill_delay_s, "flare_rpm": obs.flare_rpm})
+                             "fill_delay_s": obs.fill_delay_s, "flare_rpm": obs.flare_rpm,
+                             "disturbed": obs.disturbed,
+                             "pedal_moved": m["pedal_moved"]})
         if adapt:
             rep = state.update(key, obs)
             row["update"] = {"accepted": rep.accepted, "reason": rep.reason}
@@ -296,8 +411,10 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
         if keep_runs:
             row["_run"], row["_estimator"] = m["_run"], m["_estimator"]
         rows.append(row)
-    return {"controller": kind, "shift": shift, "variations": var, "adapt": bool(adapt), "nominal": nominal,
-            "shifts": rows, "state": state, "wall_time_s": time.perf_counter() - t0}
+    return {"controller": kind, "shift": f"{base_scenario.from_gear}-{base_scenario.to_gear}",
+            "type": base_scenario.shift_type.value, "engine_speed_rpm": base_scenario.engine_speed_rpm,
+            "engine_torque": base_scenario.engine_torque, "variations": var, "adapt": bool(adapt),
+            "nominal": nominal, "shifts": rows, "state": state, "wall_time_s": time.perf_counter() - t0}
 
 
 def document(result: Mapping) -> dict:
@@ -308,26 +425,38 @@ def document(result: Mapping) -> dict:
 
 
 def run_command(shift: str, kind: str, vary: Sequence[str], shifts: int, adapt: bool, state_path: str | None,
-                as_json: bool) -> str:
-    """What ``bondshift adapt`` prints (the state file loaded before and written after, when given)."""
+                as_json: bool, *, shift_type: str | None = None, speed: float | None = None,
+                torque: float | None = None, pedal: float | None = None, gearbox: str = "") -> str:
+    """What ``bondshift adapt`` prints (the state file loaded before and written after, when given).
+
+    ``shift_type``, ``speed``, ``torque``, ``pedal`` and ``gearbox`` choose the shift's operating
+    point (:func:`shift_scenario`).
+    """
     import json
     from pathlib import Path
 
-    from .experiments import NOMINAL
+    from shift_control.registry import UnsupportedShiftError, check_supported
 
     if kind not in ("mimo_mpc", "pid", "mpc"):
         raise AdaptError(f"-c {kind}: adaptation runs the closed loops mimo_mpc, mpc and pid")
-    gearbox = NOMINAL.params.gearbox.name
+    scenario = shift_scenario(shift, shift_type, speed=speed, torque=torque, pedal=pedal, gearbox=gearbox)
+    try:
+        check_supported(kind, scenario.shift_type, f"{scenario.from_gear}->{scenario.to_gear}")
+    except UnsupportedShiftError as exc:
+        raise AdaptError(f"-c {kind}: {exc}") from None
+    gearbox_name = scenario.params.gearbox.name
     state = None
     if state_path is not None and Path(state_path).exists():
-        state = load_state(state_path, gearbox=gearbox, rules=AdaptationRules())
-    result = run_sequence(kind, vary, shifts, adapt=adapt, shift=shift, state=state)
+        state = load_state(state_path, gearbox=gearbox_name, rules=AdaptationRules())
+    result = run_sequence(kind, vary, shifts, adapt=adapt, scenario=scenario, state=state)
     if state_path is not None and adapt:
         result["state"].save(state_path)
     if as_json:
         return json.dumps(document(result), indent=2, allow_nan=False)
     nom = result["nominal"]
-    lines = [f"{kind} {shift}, variations {result['variations'] or 'none'}, adaptation {'on' if adapt else 'off'}; "
+    lines = [f"{kind} {result['shift']} {result['type']} at {result['engine_speed_rpm']:g} rpm / "
+             f"{result['engine_torque']:.1f} N m, variations {result['variations'] or 'none'}, "
+             f"adaptation {'on' if adapt else 'off'}; "
              f"nominal: peak jerk {nom['peak_jerk_mps3']:.2f} m/s^3, clutch energy {nom['clutch_energy_J']:.0f} J",
              " #  done  jerk pk  jerk/nom  E_cl [J]  E/nom  viol  timeouts  beta^   mu^   learnt"]
     for r in result["shifts"]:
@@ -359,22 +488,50 @@ EXPERIMENT_VARIATIONS: Mapping[str, Mapping[str, float]] = {
 """The cases of the experiment; each also runs with the speed-sensor noise :data:`REAL_SENSOR_NOISE_RPM`."""
 
 
+TYPE_SHIFTS: Sequence[tuple[str, str]] = (("3-4", "POUS"), ("4-5", "PFUS"), ("4-3", "PODS"), ("3-2", "PFDS"))
+"""The second table's shifts, one per type, each at its type's operating point (:func:`shift_scenario`)."""
+
+TYPE_VARIATIONS: Mapping[str, Mapping[str, float]] = {
+    "friction -20 %": {"friction": 0.8},
+    "friction +20 %": {"friction": 1.2},
+    "fill volume -20 %": {"fill_volume": 0.8},
+    "T_e estimate +20 %": {"torque_estimate": 1.2},
+}
+"""The variations of the second table (four of :data:`EXPERIMENT_VARIATIONS`, to keep the run a few minutes)."""
+
+
 def experiment(shifts: int = 10, controllers: Sequence[str] = ("mimo_mpc", "pid"),
                cases: Mapping[str, Mapping[str, float]] = EXPERIMENT_VARIATIONS, noise: float = REAL_SENSOR_NOISE_RPM,
-               progress=None) -> list[dict]:
-    """Every case x controller x adaptation on/off (:func:`run_sequence`), with sensor noise; the rows."""
+               progress=None, scenario: ShiftScenario | None = None, label: str = "") -> list[dict]:
+    """Every case x controller x adaptation on/off (:func:`run_sequence`), with sensor noise; the rows.
+
+    ``scenario`` is the shift (default the 3 -> 4 POUS); ``label`` is put before each case's name.
+    """
     rows = []
     nominal = {}
     for name, var in cases.items():
         v = {**var, "speed_noise": noise} if noise else dict(var)
         for kind in controllers:
             for adapt in (True, False):
-                r = run_sequence(kind, v, shifts, adapt=adapt, nominal=nominal.get(kind))
+                r = run_sequence(kind, v, shifts, adapt=adapt, nominal=nominal.get(kind), scenario=scenario)
                 nominal[kind] = r["nominal"]
-                r["case"] = name
+                r["case"] = f"{label}{name}"
                 rows.append(r)
                 if progress:
-                    progress(f"{name} {kind} adapt={adapt}: {r['wall_time_s']:.1f} s")
+                    progress(f"{label}{name} {kind} adapt={adapt}: {r['wall_time_s']:.1f} s")
+    return rows
+
+
+def type_experiment(shifts: int = 5, controllers: Sequence[str] = ("mimo_mpc", "pid"),
+                    cases: Sequence[tuple[str, str]] = TYPE_SHIFTS,
+                    variations: Mapping[str, Mapping[str, float]] = TYPE_VARIATIONS,
+                    noise: float = REAL_SENSOR_NOISE_RPM, progress=None) -> list[dict]:
+    """The second table: :func:`experiment` on one shift of each type (``cases``: ``(FROM-TO, type)``)."""
+    rows = []
+    for shift, kind in cases:
+        sc = shift_scenario(shift, kind)
+        rows += experiment(shifts, controllers, variations, noise, progress, scenario=sc,
+                           label=f"{shift} {sc.shift_type.value}: ")
     return rows
 
 
@@ -474,7 +631,7 @@ def convergence_figure(path, variations: Mapping[str, float] | None = None):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m bondshift.adapt [--markdown] [--shifts N] [--figure PATH]``: experiment 5 of docs/experiments.md."""
+    """``python -m bondshift.adapt [--markdown] [--shifts N] [--figure PATH] [--types]``: experiment 5."""
     import argparse
     import datetime
     import sys
@@ -483,13 +640,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m bondshift.adapt", description=main.__doc__)
     ap.add_argument("--markdown", action="store_true")
-    ap.add_argument("--shifts", type=int, default=10)
+    ap.add_argument("--shifts", type=int, default=None, help="shifts per sequence (10; with --types 5)")
     ap.add_argument("--figure", default="docs/img/adapt_learning.png")
     ap.add_argument("--convergence", default="docs/img/adapt_convergence.png")
+    ap.add_argument("--types", action="store_true", help="the second table only: one shift of each type "
+                    "(TYPE_SHIFTS x TYPE_VARIATIONS, 5 shifts)")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
-    rows = experiment(args.shifts, progress=lambda m: print(m, file=sys.stderr))
+    say = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    if args.types:
+        rows = type_experiment(args.shifts or 5, progress=say)
+        print(summary(rows, markdown=args.markdown))
+        for r in rows:
+            print(f"{r['case']} {r['controller']} adapt={r['adapt']}: jerk/nom "
+                  + " ".join(f"{x['peak_jerk_mps3'] / r['nominal']['peak_jerk_mps3']:.2f}" for x in r["shifts"])
+                  + "; accepted " + "".join("y" if x.get("update", {}).get("accepted") else "-" for x in r["shifts"])
+                  + "; mu^ " + " ".join(f"{x['estimate']['friction_gain']:.3f}" for x in r["shifts"]))
+        print("nominal:", {(r["shift"], r["type"], r["controller"]): {k: r["nominal"][k] for k in ROW_KEYS[:3]}
+                           for r in rows})
+        print(f"wall {time.perf_counter() - t0:.0f} s; {machine_note()}")
+        return 0
+    rows = experiment(args.shifts or 10, progress=say)
     print(summary(rows, markdown=args.markdown))
     for r in rows:
         if r["controller"] == "mimo_mpc" or r["adapt"]:
