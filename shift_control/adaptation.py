@@ -15,7 +15,14 @@ input torque and the engine speed in bands).  A cell holds (:class:`CellState`):
     the fill time's (kiss point's) offset from the nominal [s];
 ``handover_offset_s``
     the torque-phase handover's offset from the planned one [s] (longer after a flare, back
-    towards zero after clean shifts).
+    towards zero after clean shifts);
+``time_constant_s``
+    :math:`\tau`, the time constant of the clutch actuators' pressure lag [s], identified from the
+    oncoming clutch's requests and measured capacity
+    (:func:`shift_control.actuator_adaptation.identify_time_constant`) and compensated in the next
+    shift (:class:`~shift_control.actuator_adaptation.LagCompensatingController`); a property of
+    the hydraulics rather than of the operating point, kept per cell so that every shift learns its
+    own elements' circuit.
 
 Update rules (:class:`AdaptationRules`), per quantity :math:`x` with the observed :math:`x_o`:
 
@@ -24,13 +31,15 @@ Update rules (:class:`AdaptationRules`), per quantity :math:`x` with the observe
     x \leftarrow \operatorname{clip}\big(x + \operatorname{clip}(g\,(x_o - x), -\Delta, \Delta),\;
     x_{min}, x_{max}\big),
 
-with the learning gain :math:`g`, the largest step per shift :math:`\Delta` and the bounds. A
-shift is **rejected** (nothing learnt, the reason recorded) when it was disturbed (a pedal
+with the learning gain :math:`g`, the largest step per shift :math:`\Delta` and the bounds
+(:math:`\tau` with its own gain and step, and only from a shift that identified it within
+``lag_max_std``). A shift is **rejected** (nothing learnt, the reason recorded) when it was disturbed (a pedal
 change: the caller's flag), when an estimate is not converged (its standard deviation above
 ``max_std``), or when it is an outlier:
 :math:`|x_o - x| > k\,\sqrt{\sigma_o^2 + \sigma_c^2}` with the cell's own uncertainty
 :math:`\sigma_c = \max(\sigma_{floor}, \sigma_0/\sqrt{1 + n})` after :math:`n` accepted shifts
-(a new cell accepts what a converged estimate says; a learnt one refuses a jump).
+(a new cell accepts what a converged estimate says; a learnt one refuses a jump); the same test
+with :math:`\sigma_{c,\tau} = \max(\sigma_{floor,\tau}, \sigma_{0,\tau}/\sqrt{1 + n})` for :math:`\tau`.
 
 The state is a JSON file (:meth:`AdaptationState.save`, :func:`load_state`) with
 ``format = "bondshift.adaptation"``, a ``schema`` version and the gearbox it was learnt on,
@@ -50,6 +59,9 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
+from gearbox_models.actuator import DEFAULT_ACTUATOR
+
+from .actuator_adaptation import TimeConstantEstimate
 from .errors import ShiftControlError
 from .estimation import ShiftObservation
 
@@ -66,8 +78,12 @@ __all__ = [
 ]
 
 FORMAT = "bondshift.adaptation"
-SCHEMA_VERSION = 1
-"""Version of the file's layout; a file of another version is refused (no silent migration)."""
+SCHEMA_VERSION = 2
+"""Version of the file's layout; a file of another version is refused (no silent migration).
+
+Schema 2 added ``time_constant_s`` to every cell (schema 1 had no actuator time constant)."""
+
+_SCHEMA_CHANGES = {1: "schema 2 added the key 'time_constant_s' (the actuator's learnt time constant) to every cell"}
 
 TORQUE_BAND = 50.0
 """Width of a cell's input-torque band [N m]."""
@@ -79,21 +95,25 @@ class AdaptationError(ShiftControlError):
     """A bad adaptation file or value; the message names the file and the key."""
 
 
-def cell_key(from_gear: str, to_gear: str, input_torque: float, engine_speed_rpm: float) -> str:
-    """The cell of a shift: ``"3-4@250Nm@2500rpm"`` (torque and speed at the centre of their bands).
+def cell_key(from_gear: str, to_gear: str, input_torque: float, engine_speed_rpm: float,
+             shift_type: str = "") -> str:
+    """The cell of a shift: ``"3-4@250Nm@2500rpm"``, with a type ``"3-4/POUS@250Nm@2500rpm"``.
 
     The torque is the told one (the TCU's signal, so that learning the bias does not move the cell); bands
-    :data:`TORQUE_BAND` and :data:`SPEED_BAND` wide.
+    :data:`TORQUE_BAND` and :data:`SPEED_BAND` wide, torque and speed at the centre of their bands.  Fields
+    after ``@`` are operating-point bands (more may be added the same way).
     """
     for name, v in (("input_torque", input_torque), ("engine_speed_rpm", engine_speed_rpm)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise AdaptationError(f"cell {name} must be a finite number, found {v!r}")
     tq = TORQUE_BAND * (math.floor(input_torque / TORQUE_BAND) + 0.5)
     sp = SPEED_BAND * (math.floor(engine_speed_rpm / SPEED_BAND) + 0.5)
-    return f"{from_gear}-{to_gear}@{tq:g}Nm@{sp:g}rpm"
+    kind = f"/{shift_type}" if shift_type else ""
+    return f"{from_gear}-{to_gear}{kind}@{tq:g}Nm@{sp:g}rpm"
 
 
-_QUANTITIES = ("torque_bias", "friction_gain", "offgoing_gain", "fill_offset_s", "handover_offset_s")
+_QUANTITIES = ("torque_bias", "friction_gain", "offgoing_gain", "fill_offset_s", "handover_offset_s",
+               "time_constant_s")
 
 
 @dataclass(frozen=True)
@@ -105,6 +125,7 @@ class CellState:
     offgoing_gain: float = 1.0
     fill_offset_s: float = 0.0
     handover_offset_s: float = 0.0
+    time_constant_s: float = DEFAULT_ACTUATOR.time_constant
     shifts: int = 0
     rejected: int = 0
 
@@ -134,13 +155,20 @@ class AdaptationRules:
     handover_per_rpm, handover_step, handover_decay
         ``handover_offset_s`` grows by ``handover_per_rpm`` [s/rpm] of flare (at most
         ``handover_step`` [s]) and shrinks by the fraction ``handover_decay`` after a clean shift.
+    lag_gain, lag_step
+        Gain and largest step [s] of ``time_constant_s`` per shift.
+    lag_max_std
+        A time constant identified with a larger standard deviation [s] is not learnt (the rest of
+        the shift is).
+    lag_prior_std, lag_floor_std
+        :math:`\\sigma_{0,\\tau}`, :math:`\\sigma_{floor,\\tau}` [s] of its outlier test.
     """
 
     gain: float = 0.8
     max_step: float = 0.15
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=lambda: {
         "torque_bias": (0.6, 1.6), "friction_gain": (0.6, 1.6), "offgoing_gain": (0.5, 1.6),
-        "fill_offset_s": (-0.06, 0.06), "handover_offset_s": (-0.03, 0.05)})
+        "fill_offset_s": (-0.06, 0.06), "handover_offset_s": (-0.03, 0.05), "time_constant_s": (0.01, 0.2)})
     max_std: float = 0.08
     outlier_sigma: float = 4.0
     prior_std: float = 0.2
@@ -152,6 +180,11 @@ class AdaptationRules:
     handover_per_rpm: float = 1e-4
     handover_step: float = 0.01
     handover_decay: float = 1.0
+    lag_gain: float = 0.8
+    lag_step: float = 0.015
+    lag_max_std: float = 0.005
+    lag_prior_std: float = 0.02
+    lag_floor_std: float = 0.004
 
     def __post_init__(self):
         for f in fields(self):
@@ -160,8 +193,9 @@ class AdaptationRules:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise AdaptationError(f"adaptation rule {f.name} must be a non-negative number, found {v!r}")
-        if not 0 < self.gain <= 1:
-            raise AdaptationError(f"adaptation rule gain must be in (0, 1], found {self.gain!r}")
+        for name in ("gain", "fill_gain", "lag_gain"):
+            if not 0 < getattr(self, name) <= 1:
+                raise AdaptationError(f"adaptation rule {name} must be in (0, 1], found {getattr(self, name)!r}")
         missing = set(_QUANTITIES) - set(self.bounds)
         if missing:
             raise AdaptationError(f"adaptation rule bounds has no entry for {sorted(missing)}")
@@ -173,6 +207,10 @@ class AdaptationRules:
     def cell_std(self, shifts: int) -> float:
         """:math:`\\sigma_c` of a cell after ``shifts`` accepted shifts."""
         return max(self.floor_std, self.prior_std / math.sqrt(1.0 + shifts))
+
+    def lag_std(self, shifts: int) -> float:
+        """:math:`\\sigma_{c,\\tau}` [s] of a cell's time constant after ``shifts`` accepted shifts."""
+        return max(self.lag_floor_std, self.lag_prior_std / math.sqrt(1.0 + shifts))
 
 
 @dataclass(frozen=True)
@@ -213,12 +251,17 @@ class AdaptationState:
         """The state of ``key`` (a fresh :class:`CellState` when never learnt)."""
         return self.cells.get(key, CellState())
 
-    def update(self, key: str, obs: ShiftObservation) -> UpdateReport:
-        """Learn from one shift's observation (bounded steps; disturbed, unconverged or outlier shifts rejected)."""
+    def update(self, key: str, obs: ShiftObservation, lag: TimeConstantEstimate | None = None) -> UpdateReport:
+        """Learn from one shift's observation (bounded steps; disturbed, unconverged or outlier shifts rejected).
+
+        ``lag`` is the actuator time constant the shift identified (None: not measured, kept).
+        """
         if not isinstance(obs, ShiftObservation):
             raise AdaptationError(f"observation must be a ShiftObservation, found {type(obs).__name__}")
+        if lag is not None and not isinstance(lag, TimeConstantEstimate):
+            raise AdaptationError(f"lag must be a TimeConstantEstimate or None, found {type(lag).__name__}")
         r, before = self.rules, self.cell(key)
-        reason = self._rejection(before, obs)
+        reason = self._rejection(before, obs) or self._lag_rejection(before, lag)
         if reason:
             after = replace(before, rejected=before.rejected + 1)
             self.cells[key] = after
@@ -243,6 +286,10 @@ class AdaptationState:
         if math.isfinite(obs.fill_delay_s):
             fill = _step(fill, obs.fill_delay_s, r.fill_gain, r.fill_step, b["fill_offset_s"])
         new["fill_offset_s"] = fill
+        tau = before.time_constant_s
+        if lag is not None and lag.identified and lag.std_s <= r.lag_max_std:
+            tau = _step(tau, lag.time_constant_s, r.lag_gain, r.lag_step, b["time_constant_s"])
+        new["time_constant_s"] = tau
         after = replace(before, **new, shifts=before.shifts + 1)
         self.cells[key] = after
         return UpdateReport(key, True, "", before, after)
@@ -261,6 +308,16 @@ class AdaptationState:
             if abs(value - getattr(cell, name)) > spread:
                 return (f"outlier: {name} {value:.3f} is more than {r.outlier_sigma:g} sigma ({spread:.3f}) from the "
                         f"learnt {getattr(cell, name):.3f}")
+        return ""
+
+    def _lag_rejection(self, cell: CellState, lag: TimeConstantEstimate | None) -> str:
+        r = self.rules
+        if lag is None or not lag.identified or lag.std_s > r.lag_max_std:
+            return ""  # not measured well enough: kept, the rest of the shift is learnt
+        spread = r.outlier_sigma * math.hypot(lag.std_s, r.lag_std(cell.shifts))
+        if abs(lag.time_constant_s - cell.time_constant_s) > spread:
+            return (f"outlier: time_constant_s {lag.time_constant_s:.4f} s is more than {r.outlier_sigma:g} sigma "
+                    f"({spread:.4f} s) from the learnt {cell.time_constant_s:.4f} s")
         return ""
 
     # --- the file -----------------------------------------------------------------------------
@@ -295,8 +352,11 @@ class AdaptationState:
         if doc.get("format") != FORMAT:
             raise AdaptationError(f"{source}: key 'format' must be {FORMAT!r}, found {doc.get('format')!r}")
         if doc.get("schema") != SCHEMA_VERSION:
-            raise AdaptationError(f"{source}: key 'schema' is {doc.get('schema')!r}; this version reads schema "
-                                  f"{SCHEMA_VERSION} only")
+            old = doc.get("schema")
+            why = _SCHEMA_CHANGES.get(old) if isinstance(old, int) and not isinstance(old, bool) else None
+            raise AdaptationError(f"{source}: key 'schema' is {old!r}; this version reads schema {SCHEMA_VERSION} "
+                                  f"only{f' ({why})' if why else ''}; refused, not migrated: remove the file to "
+                                  "learn afresh")
         if doc.get("gearbox") != gearbox:
             raise AdaptationError(f"{source}: key 'gearbox' is {doc.get('gearbox')!r}, learnt on another gearbox "
                                   f"than {gearbox!r}; refused")

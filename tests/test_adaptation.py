@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from shift_control.actuator_adaptation import TimeConstantEstimate
 from shift_control.adaptation import (
     SCHEMA_VERSION,
     AdaptationError,
@@ -68,6 +69,7 @@ def test_file_round_trip_is_atomic_and_complete(tmp_path):
     (lambda d: next(iter(d["cells"].values())).update(friction_gain=2.5), "friction_gain"),
     (lambda d: next(iter(d["cells"].values())).pop("fill_offset_s"), "fill_offset_s"),
     (lambda d: next(iter(d["cells"].values())).update(shifts=-1), "shifts"),
+    (lambda d: next(iter(d["cells"].values())).update(time_constant_s=0.5), "time_constant_s"),
 ])
 def test_mismatched_or_out_of_bounds_files_are_refused_naming_the_key(tmp_path, edit, match):
     st = AdaptationState("seven-speed")
@@ -92,3 +94,37 @@ def test_bad_rules_are_refused():
         AdaptationRules(gain=0.0)
     with pytest.raises(AdaptationError, match="max_step"):
         AdaptationRules(max_step=-0.1)
+
+
+def test_time_constant_is_learnt_in_bounded_steps_and_kept_when_not_measured():
+    st = AdaptationState("seven-speed")
+    lag = TimeConstantEstimate(0.06, 0.001, 30)
+    taus = [st.update(KEY, _obs(beta=1.0, mu=1.0), lag).after.time_constant_s for _ in range(4)]
+    assert taus[0] == pytest.approx(0.03 + st.rules.lag_step)  # 0.8 * 0.03 s capped at the step
+    assert taus[-1] == pytest.approx(0.06, abs=1e-3)
+    for unmeasured in (None, TimeConstantEstimate(float("nan"), float("inf"), 2), TimeConstantEstimate(0.09, 0.02, 8)):
+        r = st.update(KEY, _obs(beta=1.0, mu=1.0), unmeasured)
+        assert r.accepted and r.after.time_constant_s == r.before.time_constant_s  # the rest is learnt, tau kept
+
+
+def test_a_jump_of_the_learnt_time_constant_is_an_outlier():
+    st = AdaptationState("seven-speed")
+    for _ in range(6):
+        st.update(KEY, _obs(beta=1.0, mu=1.0), TimeConstantEstimate(0.03, 0.001, 30))
+    r = st.update(KEY, _obs(beta=1.0, mu=1.0), TimeConstantEstimate(0.09, 0.001, 30))
+    assert not r.accepted and "time_constant_s" in r.reason and r.after.time_constant_s == 0.03
+    with pytest.raises(AdaptationError, match="TimeConstantEstimate"):
+        st.update(KEY, _obs(), 0.06)
+
+
+def test_a_schema_1_file_is_refused_saying_what_changed(tmp_path):
+    st = AdaptationState("seven-speed")
+    st.update(KEY, _obs())
+    doc = st.to_dict()
+    doc["schema"] = 1
+    for cell in doc["cells"].values():
+        del cell["time_constant_s"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(AdaptationError, match=r"'schema' is 1.*time_constant_s.*remove the file"):
+        load_state(path, gearbox="seven-speed")
