@@ -90,7 +90,8 @@ def test_the_mimo_mpc_lands_a_pfds_at_the_planned_duration_without_the_lock_jerk
     planned = law.speed_phase_duration
     assert law.pid.profile.duration > planned  # stretched past the phase's end
     assert landed["speed_phase_s"] == pytest.approx(planned, rel=0.10)
-    assert quintic["speed_phase_s"] < 0.9 * law_q.speed_phase_duration  # the early landing it replaces
+    assert law_q.speed_phase_duration is None and law_q.pid.profile.duration == pytest.approx(planned)
+    assert quintic["speed_phase_s"] < 0.9 * planned  # the early landing it replaces
     assert lock_landed < 0.6 * lock_quintic  # the jerk after the speed phase (the lock)
 
 
