@@ -29,7 +29,7 @@ taken as known (what adaptation learnt).  Everything below is derived from the s
 
     \text{speed phase:}\quad
       J_s\,[\omega_{in}]_a^b = \beta \int_a^b \hat T_e\,dt
-      - \sigma_a\,\mu \int_a^b \frac{c_a}{|k_a|}\,dt - \sigma_o\,\mu_o \int_a^b \frac{c_o}{|k_o|}\,dt,
+      - \mu \int_a^b \sigma_a \frac{c_a}{|k_a|}\,dt - \mu_o \int_a^b \sigma_o \frac{c_o}{|k_o|}\,dt,
 
 with :math:`\mu_{on} = \mu` when the acting clutch is the oncoming one and :math:`\mu_o` else
 (the oncoming clutch's fill drags the rigid old gear: its slip
@@ -37,11 +37,14 @@ with :math:`\mu_{on} = \mu` when the acting clutch is the oncoming one and :math
 :math:`c_{on}\,|\omega_{on}|`, at the input :math:`|1 - i_{new}/i_{old}|\,c_{on}/|k_{on}|` with
 :math:`|g_{on}| = 1/|k_{on}|` by virtual work); in the speed phase each slipping clutch
 :math:`e` (the acting :math:`a`, the other :math:`o`) acts on the input with
-:math:`-\sigma_e\,c_e/|k_e|`, where :math:`\sigma_e = \operatorname{sign}(\omega_{in} - i_e\,\omega_{out})`
-is fixed by where the input moves, from :math:`i_{old}\,\omega_{out}` to :math:`i_{new}\,\omega_{out}`:
-:math:`\sigma_{on} = \operatorname{sign}(i_{old} - i_{new})` (the oncoming clutch pulls the input
-towards the new gear) and :math:`\sigma_{off} = \operatorname{sign}(i_{new} - i_{old})` (the offgoing
-one holds it back towards the old).  Here :math:`\bar\omega = (\omega_{in} + i_{old}\,\omega_{out})/2`
+:math:`-\sigma_e\,c_e/|k_e|`: friction opposes the slip, :math:`\sigma_e = \operatorname{sign}(\omega_{in}
+- i_e\,\omega_{out})` with :math:`i_e` the ratio the clutch locks (:math:`i_{new}` for the oncoming,
+:math:`i_{old}` for the offgoing), taken from the measured speeds at every sample and integrated
+with the capacity.  Mostly it is fixed by where the input moves, from :math:`i_{old}\,\omega_{out}`
+to :math:`i_{new}\,\omega_{out}` (the oncoming clutch pulls the input towards the new gear, the offgoing
+one holds it back towards the old); a downshift's engine blip can carry the input past the new
+gear's speed, where the oncoming clutch's sign turns (5 -> 4 PFDS: mu 0.85 instead of 0.76 for a
+true 0.8 with a fixed sign).  Here :math:`\bar\omega = (\omega_{in} + i_{old}\,\omega_{out})/2`
 (both sensors while the gear is rigid; the old-gear segment is one row at its end, with
 :math:`[\bar\omega]_a^b` from the least-squares slope over all its samples, whose error is
 :math:`\sqrt{12/N}\,\sigma_\omega/T` against :math:`\sqrt 2\,\sigma_\omega/T` from the two end points),
@@ -174,11 +177,6 @@ class EstimatorModel:
     def torque_first(self) -> bool:
         """A TSS shift (the torque phase before the speed phase): the acting clutch is the oncoming one."""
         return self.acting_oncoming
-
-    @property
-    def oncoming_sign(self) -> float:
-        r""":math:`\sigma_{on} = \operatorname{sign}(i_{old} - i_{new})`: the oncoming clutch's action on the input."""
-        return 1.0 if self.from_ratio > self.to_ratio else -1.0
 
     @property
     def drag_factor(self) -> float:

@@ -110,3 +110,15 @@ def test_pedal_changes_out_of_range_are_refused():
         run_sequence("pid", {}, 2, pedal_changes={3: (0.1, 0.5)})
     with pytest.raises(AdaptError, match=r"pedal in 0\.\.1"):
         run_sequence("pid", {}, 2, pedal_changes={1: (0.1, 1.5)})
+
+
+def test_adapt_command_runs_the_8hp(tmp_path, capsys):
+    state = tmp_path / "state.json"
+    assert main(["adapt", "--gearbox", "zf-8hp70", "--shift", "4-5", "--vary", "friction=0.8", "--shifts", "1",
+                 "--state", str(state), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["type"] == "POUS" and doc["shifts"][0]["completed"]
+    assert json.loads(state.read_text())["gearbox"] == "zf-8hp70"
+    # the state learnt on the 8HP is refused for the seven-speed
+    assert main(["adapt", "--shift", "4-5", "--shifts", "1", "--state", str(state)]) == 2
+    assert "'gearbox'" in capsys.readouterr().err
