@@ -7,7 +7,11 @@ input torque and the engine speed in bands).  A cell holds (:class:`CellState`):
 ``torque_bias``
     :math:`\beta`, the true engine torque per unit of the told one [-];
 ``friction_gain``
-    :math:`\mu`, the oncoming clutch's friction gain [-];
+    :math:`\mu`, the oncoming clutch's friction gain [-], predicted for the next shift (the level
+    plus the trend, below);
+``friction_trend``, ``friction_last``
+    :math:`\delta`, the friction gain's change per shift [-/shift] (the slow drift of a warming or
+    wearing pack), and the last accepted observation :math:`\mu_{o}` it is measured from [-];
 ``offgoing_gain``
     the friction gain the offgoing clutch's pressure is computed with [-] (lowered, i.e. more
     pressure, after a flare: the offgoing clutch let go before the oncoming one held);
@@ -33,9 +37,17 @@ Update rules (:class:`AdaptationRules`), per quantity :math:`x` with the observe
 
 with the learning gain :math:`g`, the largest step per shift :math:`\Delta` and the bounds
 (:math:`\tau` with its own gain and step, and only from a shift that identified it within
-``lag_max_std``). A shift is **rejected** (nothing learnt, the reason recorded) when it was disturbed (a pedal
-change: the caller's flag), when an estimate is not converged (its standard deviation above
-``max_std``), or when it is an outlier:
+``lag_max_std``).  The friction gain follows a drift: the trend is the exponentially weighted
+mean of the observed increments, :math:`\delta \leftarrow \operatorname{clip}(\delta + h\,(\mu_o -
+\mu_{o,last} - \delta), \pm\delta_{max})` (from the second accepted shift on; increments of
+observations, not residuals of the prediction, so that a step of the friction, caught within
+one shift by the online estimate, teaches no trend), and the gain stored for the next shift is
+:math:`\operatorname{clip}(\mu + \operatorname{clip}(g(\mu_o - \mu), \pm\Delta) + \delta_a,\;
+\mu_{min}, \mu_{max})` with :math:`\delta_a = \delta` when :math:`|\delta| \ge \delta_{min}`
+and 0 else (an estimate's shift-to-shift scatter is not a drift).  A shift is **rejected**
+(nothing learnt, the reason recorded) when it was disturbed (a pedal change: the caller's flag),
+when an estimate is not converged (its standard deviation above ``max_std``), or when it is an
+outlier:
 :math:`|x_o - x| > k\,\sqrt{\sigma_o^2 + \sigma_c^2}` with the cell's own uncertainty
 :math:`\sigma_c = \max(\sigma_{floor}, \sigma_0/\sqrt{1 + n})` after :math:`n` accepted shifts
 (a new cell accepts what a converged estimate says; a learnt one refuses a jump); the same test
@@ -78,12 +90,15 @@ __all__ = [
 ]
 
 FORMAT = "bondshift.adaptation"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Version of the file's layout; a file of another version is refused (no silent migration).
 
-Schema 2 added ``time_constant_s`` to every cell (schema 1 had no actuator time constant)."""
+Schema 2 added ``time_constant_s`` to every cell, schema 3 ``friction_trend`` and ``friction_last``."""
 
-_SCHEMA_CHANGES = {1: "schema 2 added the key 'time_constant_s' (the actuator's learnt time constant) to every cell"}
+_SCHEMA_CHANGES = {
+    1: "schema 2 added the key 'time_constant_s' (the actuator's learnt time constant) to every cell, schema 3 "
+       "'friction_trend' and 'friction_last'",
+    2: "schema 3 added the keys 'friction_trend' and 'friction_last' (the friction gain's drift) to every cell"}
 
 TORQUE_BAND = 50.0
 """Width of a cell's input-torque band [N m]."""
@@ -113,7 +128,7 @@ def cell_key(from_gear: str, to_gear: str, input_torque: float, engine_speed_rpm
 
 
 _QUANTITIES = ("torque_bias", "friction_gain", "offgoing_gain", "fill_offset_s", "handover_offset_s",
-               "time_constant_s")
+               "time_constant_s", "friction_trend", "friction_last")
 
 
 @dataclass(frozen=True)
@@ -126,6 +141,8 @@ class CellState:
     fill_offset_s: float = 0.0
     handover_offset_s: float = 0.0
     time_constant_s: float = DEFAULT_ACTUATOR.time_constant
+    friction_trend: float = 0.0
+    friction_last: float = 1.0
     shifts: int = 0
     rejected: int = 0
 
@@ -162,13 +179,20 @@ class AdaptationRules:
         the shift is).
     lag_prior_std, lag_floor_std
         :math:`\\sigma_{0,\\tau}`, :math:`\\sigma_{floor,\\tau}` [s] of its outlier test.
+    trend_gain, trend_min
+        :math:`h` of the friction trend's mean (0 < h <= 1) and :math:`\\delta_{min}` [-/shift], the
+        least trend applied: the online estimate of a constant friction scatters by about 0.002 from
+        shift to shift (experiment 5, nominal and actuator-lag sequences), so that with h = 0.5 the
+        trend's own scatter is about 0.0016 and 0.005 is 3 of its sigma.  :math:`\\delta_{max}` is
+        ``bounds["friction_trend"]``.
     """
 
     gain: float = 0.8
     max_step: float = 0.15
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=lambda: {
         "torque_bias": (0.6, 1.6), "friction_gain": (0.6, 1.6), "offgoing_gain": (0.5, 1.6),
-        "fill_offset_s": (-0.06, 0.06), "handover_offset_s": (-0.03, 0.05), "time_constant_s": (0.01, 0.2)})
+        "fill_offset_s": (-0.06, 0.06), "handover_offset_s": (-0.03, 0.05), "time_constant_s": (0.01, 0.2),
+        "friction_trend": (-0.03, 0.03), "friction_last": (0.5, 1.6)})
     max_std: float = 0.08
     outlier_sigma: float = 4.0
     prior_std: float = 0.2
@@ -185,6 +209,8 @@ class AdaptationRules:
     lag_max_std: float = 0.005
     lag_prior_std: float = 0.02
     lag_floor_std: float = 0.004
+    trend_gain: float = 0.5
+    trend_min: float = 0.005
 
     def __post_init__(self):
         for f in fields(self):
@@ -193,7 +219,7 @@ class AdaptationRules:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise AdaptationError(f"adaptation rule {f.name} must be a non-negative number, found {v!r}")
-        for name in ("gain", "fill_gain", "lag_gain"):
+        for name in ("gain", "fill_gain", "lag_gain", "trend_gain"):
             if not 0 < getattr(self, name) <= 1:
                 raise AdaptationError(f"adaptation rule {name} must be in (0, 1], found {getattr(self, name)!r}")
         missing = set(_QUANTITIES) - set(self.bounds)
@@ -267,10 +293,8 @@ class AdaptationState:
             self.cells[key] = after
             return UpdateReport(key, False, reason, before, after)
         b = r.bounds
-        new = {
-            "torque_bias": _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"]),
-            "friction_gain": _step(before.friction_gain, obs.friction_gain, r.gain, r.max_step, b["friction_gain"]),
-        }
+        new = {"torque_bias": _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])}
+        new.update(self._friction(before, obs.friction_gain))
         off, hand = before.offgoing_gain, before.handover_offset_s
         if obs.flare_rpm > r.flare_rpm:
             off = max(b["offgoing_gain"][0], off * (1.0 - r.offgoing_step))
@@ -293,6 +317,20 @@ class AdaptationState:
         after = replace(before, **new, shifts=before.shifts + 1)
         self.cells[key] = after
         return UpdateReport(key, True, "", before, after)
+
+    def _friction(self, cell: CellState, observed: float) -> dict[str, float]:
+        """The friction gain for the next shift: level step plus the drift's trend (module docstring)."""
+        r, b = self.rules, self.rules.bounds
+        lo, hi = b["friction_trend"]
+        trend = cell.friction_trend
+        if cell.shifts >= 1:  # an increment needs a previous observation
+            trend = max(lo, min(hi, trend + r.trend_gain * (observed - cell.friction_last - trend)))
+        level = _step(cell.friction_gain, observed, r.gain, r.max_step, b["friction_gain"])
+        applied = trend if abs(trend) >= r.trend_min else 0.0
+        mu_lo, mu_hi = b["friction_gain"]
+        last_lo, last_hi = b["friction_last"]
+        return {"friction_gain": max(mu_lo, min(mu_hi, level + applied)), "friction_trend": trend,
+                "friction_last": max(last_lo, min(last_hi, observed))}
 
     def _rejection(self, cell: CellState, obs: ShiftObservation) -> str:
         r = self.rules

@@ -70,6 +70,7 @@ def test_file_round_trip_is_atomic_and_complete(tmp_path):
     (lambda d: next(iter(d["cells"].values())).pop("fill_offset_s"), "fill_offset_s"),
     (lambda d: next(iter(d["cells"].values())).update(shifts=-1), "shifts"),
     (lambda d: next(iter(d["cells"].values())).update(time_constant_s=0.5), "time_constant_s"),
+    (lambda d: next(iter(d["cells"].values())).update(friction_trend=0.1), "friction_trend"),
 ])
 def test_mismatched_or_out_of_bounds_files_are_refused_naming_the_key(tmp_path, edit, match):
     st = AdaptationState("seven-speed")
@@ -128,3 +129,20 @@ def test_a_schema_1_file_is_refused_saying_what_changed(tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.raises(AdaptationError, match=r"'schema' is 1.*time_constant_s.*remove the file"):
         load_state(path, gearbox="seven-speed")
+
+
+def test_a_drift_of_the_friction_is_predicted_and_a_step_teaches_no_trend():
+    drift = -0.022  # per shift: -20 % over 10 shifts
+    st = AdaptationState("seven-speed")
+    lagging = AdaptationState("seven-speed", rules=AdaptationRules(trend_min=1.0))  # the trend never applied
+    for n in range(6):
+        for s in (st, lagging):
+            s.update(KEY, _obs(beta=1.0, mu=1.0 + drift * n))
+    truth = 1.0 + drift * 6  # the next shift's
+    assert st.cell(KEY).friction_gain == pytest.approx(truth, abs=0.004)
+    assert lagging.cell(KEY).friction_gain - truth > 0.02  # the level alone trails by about drift / gain
+    step = AdaptationState("seven-speed")
+    for _ in range(5):
+        step.update(KEY, _obs(beta=1.0, mu=0.8))
+    c = step.cell(KEY)
+    assert c.friction_trend == 0.0 and c.friction_gain == pytest.approx(0.8, abs=0.002)
