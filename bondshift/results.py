@@ -7,13 +7,14 @@ The cases
     The 12 single-swap shifts of the seven-speed in the two types each occurs in (24 cases,
     :func:`shift_control.strategy.all_single_step_shifts`) at the two operating points of its
     type (:data:`POINTS`), and the eight-speed ZF 8HP's seven upshifts (POUS) and seven
-    downshifts (PFDS) at the first point of those types (:func:`gearbox_cases`).  The simulated
+    downshifts (PFDS) at both points of those types (:func:`gearbox_cases`).  The simulated
     time is :func:`bondshift.shift_types.simulated_duration` (an STS shift is driven by the
     input torque alone and a power-off upshift takes seconds).
 The controllers
     ``ramp`` (the open-loop baseline at its default ``t_speed`` 0.4 s), ``pid`` and
     ``mimo_mpc`` (:mod:`shift_control.registry`) with their shipped default tunings at a
-    0.4 s target, each type's tuning found by :func:`tune_type`: the one search
+    0.4 s target (per gear pair where :data:`PAIR_TUNINGS` and, on the 8HP, :data:`GEARBOX_PAIR_TUNINGS`
+    have one, :func:`tune_pair`), each type's tuning found by :func:`tune_type`: the one search
     (:func:`shift_control.tuning.log_search`) on the one cost
     (:func:`bondshift.experiments.tuning_cost`, which knows the shift type) over the type's
     tuning scenarios (:data:`TUNING_SCENARIOS`).
@@ -44,6 +45,8 @@ __all__ = [
     "BASE_TUNINGS",
     "CONTROLLERS",
     "EQUAL_DURATION",
+    "GEARBOX_PAIR_TUNINGS",
+    "GEARBOX_TAGS",
     "HEAT_TARGET",
     "JERK_TARGET",
     "PAIR_TUNINGS",
@@ -55,10 +58,12 @@ __all__ = [
     "case_row",
     "format_rows",
     "gearbox_cases",
+    "gearbox_tag",
     "main",
     "pair_box",
     "pair_cost",
     "pair_records",
+    "pair_tuning_name",
     "pair_tuning_text",
     "results",
     "scenario_of",
@@ -139,6 +144,20 @@ PAIR_TUNINGS: Mapping[ShiftType, tuple[tuple[str, str], ...]] = {
 most from the two the type's tuning is found on (2 -> 1 is one of them, its 1500 rpm speed phase missed the equal
 duration by 3 %), and every PFUS and PODS pair."""
 
+GEARBOX_PAIR_TUNINGS: Mapping[str, Mapping[ShiftType, tuple[tuple[str, str], ...]]] = {
+    "zf-8hp70": {
+        ShiftType.POUS: (("1", "2"), ("2", "3"), ("3", "4"), ("5", "6"), ("6", "7"), ("4", "5"), ("7", "8")),
+        ShiftType.PFDS: (("3", "2"), ("4", "3"), ("7", "6"), ("6", "5"), ("2", "1"), ("5", "4"), ("8", "7")),
+    },
+}
+"""Gear pairs of another gearbox than the seven-speed that have (or are to have) a tuning of their own per controller,
+by the procedure of :data:`PAIR_TUNINGS` (:func:`tune_pair` with ``gearbox``); in each type the pairs the seven-speed's
+tunings did worst on first (the 8HP: the three POUS the MIMO MPC did not complete, the PFDS with violations, then the
+largest jerk and duration ratios).  Which of them have a file: :func:`shift_control.tunings.all_tunings`."""
+
+GEARBOX_TAGS: Mapping[str, str] = {"zf-8hp70": "8hp"}
+"""The short name of a gearbox in its tunings' names (``mimo_mpc-8hp-pous-1-2``); the seven-speed's have none."""
+
 BASE_TUNINGS: Mapping[ShiftType, Mapping[str, str]] = {
     ShiftType.POUS: {"pid": "3-4", "mimo_mpc": "default"},
     ShiftType.PFDS: {"pid": "pfds", "mimo_mpc": "pfds"},
@@ -161,11 +180,14 @@ def scenario_of(from_gear: str, to_gear: str, point: Point, gearbox: str = "") -
     return replace(sc, duration=round(simulated_duration(sc), 2))
 
 
-def tuning_scenario(record: Mapping) -> ShiftScenario:
-    """The scenario of a tuning file's ``[[tuning.scenarios]]`` entry (:class:`shift_control.tunings.Tuning`)."""
+def tuning_scenario(record: Mapping, gearbox: str = "") -> ShiftScenario:
+    """The scenario of a tuning file's ``[[tuning.scenarios]]`` entry (:class:`shift_control.tunings.Tuning`).
+
+    ``gearbox``: the tuning's (:attr:`shift_control.tunings.Tuning.gearbox`); empty, the default powertrain's.
+    """
     extra = {k: record[k] for k in ("friction", "duration") if k in record}
     return ShiftScenario(record["from_gear"], record["to_gear"], record["engine_speed_rpm"], record["engine_torque"],
-                         **extra)
+                         gearbox=gearbox, **extra)
 
 
 def _tuning_records(shift_type: ShiftType) -> list[dict]:
@@ -238,24 +260,48 @@ def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[fl
     return box
 
 
-def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str) -> list[dict]:
-    """The tuning scenarios of one gear pair: the shift at both operating points of its type (:data:`POINTS`)."""
+def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str, gearbox: str = "") -> list[dict]:
+    """The tuning scenarios of one gear pair of ``gearbox``: the shift at both operating points of its type
+    (:data:`POINTS`)."""
     out = []
     for point in POINTS[ShiftType(shift_type)]:
-        sc = scenario_of(from_gear, to_gear, point)
+        sc = scenario_of(from_gear, to_gear, point, gearbox)
         out.append({"from_gear": from_gear, "to_gear": to_gear, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
     return out
 
 
-def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any]) -> float:
-    """Mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked) of ``values`` (all settings) over ``records``."""
+def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any], gearbox: str = "") -> float:
+    """Mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked) of ``values`` (all settings) over ``records``
+    (shifts of ``gearbox``)."""
     from shift_control.tunings import objects
 
     from .experiments import tuning_cost
 
     obj = objects(controller, values)
-    return sum(tuning_cost(controller, tuning_scenario(r), (TARGET,), **obj) for r in records) / len(records)
+    return sum(tuning_cost(controller, tuning_scenario(r, gearbox), (TARGET,), **obj) for r in records) / len(records)
+
+
+def gearbox_tag(gearbox: str = "") -> str:
+    """``""`` for the seven-speed (``""`` or ``"seven-speed"``), else its :data:`GEARBOX_TAGS` entry.
+
+    Raises
+    ------
+    KeyError
+        For a gearbox with no tag (the message lists the tagged ones).
+    """
+    if gearbox in ("", "seven-speed"):
+        return ""
+    if gearbox not in GEARBOX_TAGS:
+        raise KeyError(f"gearbox {gearbox!r} has no tag for its tunings' names; tagged: {', '.join(GEARBOX_TAGS)} "
+                       "(add it to bondshift.results.GEARBOX_TAGS)")
+    return GEARBOX_TAGS[gearbox]
+
+
+def pair_tuning_name(shift_type: ShiftType | str, from_gear: str, to_gear: str, gearbox: str = "") -> str:
+    """The name of a pair's tuning: ``pous-1-2`` on the seven-speed, ``8hp-pous-1-2`` on the ZF 8HP."""
+    tag = gearbox_tag(gearbox)
+    return f"{tag + '-' if tag else ''}{ShiftType(shift_type).value.lower()}-{from_gear}-{to_gear}"
 
 
 def _rounded(v: float) -> float:
@@ -263,21 +309,23 @@ def _rounded(v: float) -> float:
 
 
 def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, *, n_screen: int = 16,
-              max_evaluations: int = 80, progress=None) -> dict:
+              max_evaluations: int = 80, progress=None, gearbox: str = "") -> dict:
     """Tune ``controller`` (``pid`` or ``mimo_mpc``) on one gear pair: the procedure of :func:`tune_type`.
 
     :func:`shift_control.tuning.log_search` over :func:`pair_box` from the values of the type's
     base tuning (:data:`BASE_TUNINGS`, which also gives every setting not searched), ``n_screen``
     screening points (seed 0), ``max_evaluations`` in all, on :func:`pair_cost` over the pair at
-    both operating points of its type (:func:`pair_records`).  The PID and the MIMO MPC of a pair
-    are tuned by this one procedure on the same scenarios and cost.
+    both operating points of its type (:func:`pair_records`) of ``gearbox`` (empty: the seven-speed; the base
+    tuning is the seven-speed's type tuning there too).  The PID and the MIMO MPC of a pair are tuned by this one
+    procedure on the same scenarios and cost.
 
     Returns
     -------
     dict
         ``values`` (every setting, the searched ones rounded to 3 significant digits), ``cost``
         (of the rounded values, re-measured), ``search_cost``, ``screen_cost``,
-        ``n_evaluations``, ``records``, ``base`` (the base tuning's key) and ``wall_s``.
+        ``n_evaluations``, ``n_screen``, ``max_evaluations``, ``records``, ``base`` (the base tuning's key),
+        ``gearbox`` and ``wall_s``.
     """
     import time
 
@@ -286,12 +334,12 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
 
     t = ShiftType(shift_type)
     base = tuning(controller, BASE_TUNINGS[t][controller])
-    records = pair_records(from_gear, to_gear, t)
+    records = pair_records(from_gear, to_gear, t, gearbox)
     box = pair_box(controller, t)
     t0 = time.perf_counter()
 
     def cost(v):
-        c = pair_cost(controller, records, {**base.values, **v})
+        c = pair_cost(controller, records, {**base.values, **v}, gearbox)
         if progress is not None:
             progress(v, c)
         return c
@@ -299,9 +347,10 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
     res = log_search(cost, box, x0={k: float(base.values[k]) for k in box}, n_screen=n_screen,
                      max_evaluations=max_evaluations)
     values = {**base.values, **{k: _rounded(v) for k, v in res.values.items()}}
-    return {"values": values, "cost": pair_cost(controller, records, values), "search_cost": res.cost,
-            "screen_cost": res.start_cost, "n_evaluations": res.n_evaluations, "records": records,
-            "base": base.key, "wall_s": time.perf_counter() - t0, "box": box}
+    return {"values": values, "cost": pair_cost(controller, records, values, gearbox), "search_cost": res.cost,
+            "screen_cost": res.start_cost, "n_evaluations": res.n_evaluations, "n_screen": n_screen,
+            "max_evaluations": max_evaluations, "records": records, "base": base.key,
+            "gearbox": gearbox or "seven-speed", "wall_s": time.perf_counter() - t0, "box": box}
 
 
 def _toml_value(v: Any) -> str:
@@ -322,31 +371,36 @@ def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: st
                      date: str) -> str:
     """The tuning file (:mod:`shift_control.tunings`' layout) of a :func:`tune_pair` result: exact for the pair."""
     t = ShiftType(shift_type)
-    name = f"{t.value.lower()}-{from_gear}-{to_gear}"
+    gearbox = found.get("gearbox", "seven-speed")
+    name = pair_tuning_name(t, from_gear, to_gear, gearbox)
     box = ", ".join(f"{k.removeprefix('trajectory_')} {lo:g}-{hi:g}" for k, (lo, hi) in found["box"].items())
     points = " and ".join(POINTS[t][i].label() for i in (0, 1))
     procedure = (
-        f"plant: the {from_gear} -> {to_gear} {t.value} of the seven-speed at {points} on the full powertrain "
+        f"plant: the {from_gear} -> {to_gear} {t.value} of the {gearbox} at {points} on the full powertrain "
         "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration); "
         "cost: bondshift.experiments.tuning_cost with 0.4 s asked (shift_control.tuning.shift_cost: peak jerk / "
         "5 m/s^3 + clutch energy / 3.5 kJ + RMS tracking / 5 rad/s + ((speed phase - target) / (0.2 target))^2 + "
         "10 per violation + 10 if incomplete; the target the requested 0.4 s in a POUS, the feasible profile's "
         "duration otherwise, bondshift.experiments.cost_target), mean over the two points; search: "
         f"bondshift.results.tune_pair, shift_control.tuning.log_search over {box} (log10; "
-        f"bondshift.results.pair_box) from {found['base']}.toml's values, 16 points screened (x0 and 15 Sobol, "
-        f"seed 0) then bounded Nelder-Mead, {found['n_evaluations']} evaluations, {found['wall_s']:.0f} s on 2 "
+        f"bondshift.results.pair_box) from {found['base']}.toml's values, {found.get('n_screen', 16)} points screened "
+        f"(x0 and {found.get('n_screen', 16) - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
+        f"{found.get('max_evaluations', 80)} evaluations: {found['n_evaluations']}, {found['wall_s']:.0f} s on 2 "
         f"shared cores; best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
         f"significant digits: {found['cost']:.4f}; every other setting {found['base']}.toml's.  The pid and "
         f"mimo_mpc tunings of this pair are found by this one procedure on the same scenarios.  The default of "
-        f"the {from_gear} -> {to_gear} of the seven-speed.")
+        f"the {from_gear} -> {to_gear} {t.value} of the {gearbox}.")
+    gb_arg = "" if gearbox == "seven-speed" else f" --gearbox {gearbox}"
+    if found.get("n_screen", 16) != 16 or found.get("max_evaluations", 80) != 80:
+        gb_arg += f" --n-screen {found['n_screen']} --max-evaluations {found['max_evaluations']}"
     lines = [f"# bondshift tuning {controller}-{name}: a calibration file (bondshift sweep's format) with its record "
              "in [tuning].", "# Its cost is reproduced by tests/test_tunings.py; shift_control/tunings.py reads it.",
              "version = 1", f'source = "tuning {controller}-{name}"', "", "[tuning]",
              f'controller = "{controller}"', f'name = "{name}"', "shift_types = []", "exact = true",
-             f'exact_types = ["{t.value}"]', 'gearbox = "seven-speed"', "durations = [0.4]", "scenarios = ["]
+             f'exact_types = ["{t.value}"]', f'gearbox = "{gearbox}"', "durations = [0.4]", "scenarios = ["]
     lines += [f"    {_toml_value(r)}," for r in found["records"]]
     lines += ["]", f'date = "{date}"',
-              f'reproduce = "python -m bondshift.results --tune {controller} {t.value} {from_gear}-{to_gear}"',
+              f'reproduce = "python -m bondshift.results --tune {controller} {t.value} {from_gear}-{to_gear}{gb_arg}"',
               f"procedure = {_toml_value(procedure)}", f"cost = {round(found['cost'], 6)!r}", "",
               "[tuning.scales]", "peak_jerk = 5.0", "energy = 3500.0", "tracking = 5.0", "duration_tolerance = 0.2",
               "", f"[shifts.{from_gear}-{to_gear}]", f'controller = "{controller}"',
@@ -378,7 +432,7 @@ def _metrics(controller: str, scenario: ShiftScenario) -> dict:
             "speed_phase_s": float(m["speed_phase_s"]), "target_s": float(m["cost_target_s"]),
             "peak_jerk_mps3": float(m["peak_jerk_mps3"]), "clutch_energy_J": float(m["clutch_energy_J"]),
             "constraint_violations": int(m["constraint_violations"]), "solver_failures": int(m["solver_failures"]),
-            "phase_timeouts": int(m["phase_timeouts"])}
+            "phase_timeouts": int(m["phase_timeouts"]), "landing_replans": int(m.get("landing_replans", 0))}
 
 
 def _good(m: Mapping) -> bool:
@@ -443,7 +497,7 @@ def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, 
 
 
 def results(*, gearbox_table: bool = True, progress=None) -> dict:
-    """Both tables: ``seven_speed`` (48 rows: 24 cases x 2 points) and ``eight_speed`` (14 rows)."""
+    """Both tables: ``seven_speed`` (48 rows: 24 cases x 2 points) and ``eight_speed`` (28: 14 cases x 2 points)."""
     rows = []
     for case in all_single_step_shifts():
         for point in POINTS[case.shift_type]:
@@ -453,9 +507,10 @@ def results(*, gearbox_table: bool = True, progress=None) -> dict:
     out = {"seven_speed": rows, "eight_speed": []}
     if gearbox_table:
         for a, b, t in gearbox_cases():
-            out["eight_speed"].append(case_row(a, b, t, POINTS[t][0], "zf-8hp70"))
-            if progress is not None:
-                progress(out["eight_speed"][-1])
+            for point in POINTS[t]:
+                out["eight_speed"].append(case_row(a, b, t, point, "zf-8hp70"))
+                if progress is not None:
+                    progress(out["eight_speed"][-1])
     return out
 
 
@@ -480,6 +535,8 @@ def _cell(m: Mapping) -> str:
         flags += " TO"
     if m["solver_failures"]:
         flags += f" f{m['solver_failures']}"
+    if m.get("landing_replans"):
+        flags += " RL"
     return (f"{m['speed_phase_s']:.2f} / {m['peak_jerk_mps3']:.1f} / {m['clutch_energy_J'] / 1e3:.2f}{flags}")
 
 
@@ -521,18 +578,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="rerun the search of a tuning file (pid or mimo_mpc; PFDS, PODS or PFUS, or a type and a "
                          "gear pair of PAIR_TUNINGS, e.g. mimo_mpc POUS 5-6) and print it")
     ap.add_argument("--write", metavar="DIR", help="with --tune ID TYPE FROM-TO: write the tuning file into DIR")
+    ap.add_argument("--gearbox", default="", help="with --tune ID TYPE FROM-TO: a pair of this library gearbox "
+                    f"({', '.join(GEARBOX_TAGS)}; default the seven-speed)")
+    ap.add_argument("--n-screen", type=int, default=16, help="with --tune ID TYPE FROM-TO: points screened (16)")
+    ap.add_argument("--max-evaluations", type=int, default=80, help="with --tune ID TYPE FROM-TO: evaluations in "
+                    "all (80)")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     if args.tune and len(args.tune) == 3:
         from pathlib import Path
 
         cid, kind, (a, b) = args.tune[0], args.tune[1].upper(), args.tune[2].replace("->", "-").split("-")
-        found = tune_pair(cid, kind, a, b)
+        found = tune_pair(cid, kind, a, b, gearbox=args.gearbox, n_screen=args.n_screen,
+                          max_evaluations=args.max_evaluations)
         print(f"{cid} {kind} {a}->{b} on {found['records']}: {found['values']} cost {found['cost']:.6f} (search "
               f"{found['search_cost']:.6f}, screening {found['screen_cost']:.6f}, {found['n_evaluations']} "
               f"evaluations, {found['wall_s']:.0f} s)")
         if args.write:
-            path = Path(args.write) / f"{cid}-{kind.lower()}-{a}-{b}.toml"
+            path = Path(args.write) / f"{cid}-{pair_tuning_name(kind, a, b, args.gearbox)}.toml"
             write_text_atomic(path, pair_tuning_text(cid, kind, a, b, found, datetime.date.today().isoformat()))
             print(f"wrote {path}")
         return 0
@@ -553,7 +616,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         s = summary(rows)
         print(f"\n{name}: cells are speed phase [s] / peak jerk [m/s^3] / clutch heat [kJ]; NC not completed, "
-              "vN violations, TO phase timeout, fN solver failures\n")
+              "vN violations, TO phase timeout, fN solver failures, RL landing re-planned (overdue)\n")
         print(format_rows(rows, markdown=args.markdown))
         print(f"\ntarget met in {s['met']} of {s['cases']} cases ({100 * s['share']:.0f} %); MIMO MPC not clean in: "
               f"{'; '.join(s['mimo_not_clean']) or 'none'}; ramp better than a closed loop in: "

@@ -1,0 +1,50 @@
+"""The ZF 8HP's power-on upshifts under the MIMO MPC (issue 13): they complete, and an overdue landing is re-planned.
+
+Before the re-planned landing (:meth:`shift_control.speed_laws.MPCSpeedLaw._pous_output`) the 1 -> 2, 2 -> 3 and
+3 -> 4 at 2500 rpm / 250 N m timed out after 1.5 s: the output-speed estimate of the reference, predicted with the
+plan's (old gear's) output acceleration, held the slip 1-10 rad/s above zero, and the oncoming clutch never locked.
+About 10 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bondshift.experiments import evaluate
+from bondshift.results import POINTS, scenario_of
+from shift_control import speed_laws
+from shift_control.phases import ShiftType
+
+HEAVY = POINTS[ShiftType.POUS][0]  # 2500 rpm / 250 N m
+
+
+def _run(a: str, b: str, gearbox: str = "zf-8hp70", **kwargs) -> dict:
+    return evaluate("mimo_mpc", scenario_of(a, b, HEAVY, gearbox), 0.4, **kwargs)
+
+
+@pytest.mark.parametrize("a, b", [("1", "2"), ("2", "3"), ("3", "4")])
+def test_the_8hp_pous_complete_clean_at_250_nm(a, b):
+    m = _run(a, b)
+    assert m["oncoming_locked"] and m["offgoing_released"], f"{a}->{b} did not complete"
+    assert m["phase_timeouts"] == 0 and m["constraint_violations"] == 0 and m["solver_failures"] == 0
+    assert math.isfinite(m["peak_jerk_mps3"]) and math.isfinite(m["clutch_energy_J"])
+    assert m["speed_phase_s"] < 0.8  # 1.5 s (the timeout) before
+
+
+def test_an_overdue_landing_is_replanned_and_one_on_its_way_is_not(monkeypatch):
+    # the seven-speed's default tuning on the 8HP's 3 -> 4: the landing stalls and is re-planned
+    m = _run("3", "4", tuning_name="default")
+    law = m["_controller"].law
+    assert law.landing_replanned is not None and law.stats()["landing_replans"] == 1 == m["landing_replans"]
+    assert m["oncoming_locked"] and m["phase_timeouts"] == 0
+    assert law.landing_replanned >= law.trajectory.t_land  # only after the reference has crossed zero slip
+    # the seven-speed's 3 -> 4 lands on its own: nothing re-planned
+    seven = _run("3", "4", gearbox="seven-speed")
+    assert seven["_controller"].law.landing_replanned is None and seven["oncoming_locked"]
+    # without the re-plan the 8HP's 3 -> 4 does not complete (the failure this guards against)
+    monkeypatch.setattr(speed_laws.MPCSpeedLaw, "_landing_overdue", lambda self, t, slip: False)
+    stalled = _run("3", "4", tuning_name="default")
+    assert stalled["_controller"].law.landing_replanned is None
+    assert not stalled["oncoming_locked"] and stalled["phase_timeouts"] == 1
