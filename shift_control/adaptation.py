@@ -287,11 +287,16 @@ class AdaptationState:
         if lag is not None and not isinstance(lag, TimeConstantEstimate):
             raise AdaptationError(f"lag must be a TimeConstantEstimate or None, found {type(lag).__name__}")
         r, before = self.rules, self.cell(key)
-        reason = self._rejection(before, obs) or self._lag_rejection(before, lag)
-        if reason:
+        reason, unconverged = self._rejection(before, obs)
+        lag_reason = self._lag_rejection(before, lag)
+        if reason or lag_reason:
             after = replace(before, rejected=before.rejected + 1)
+            if unconverged and not lag_reason and self._lag_usable(lag):
+                # the gains' estimates did not converge, the actuator's response was still measured
+                after = replace(after, time_constant_s=self._lag_step(before, lag))
+                reason += "; time_constant_s learnt"
             self.cells[key] = after
-            return UpdateReport(key, False, reason, before, after)
+            return UpdateReport(key, False, reason or lag_reason, before, after)
         b = r.bounds
         new = {"torque_bias": _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])}
         new.update(self._friction(before, obs.friction_gain))
@@ -310,10 +315,7 @@ class AdaptationState:
         if math.isfinite(obs.fill_delay_s):
             fill = _step(fill, obs.fill_delay_s, r.fill_gain, r.fill_step, b["fill_offset_s"])
         new["fill_offset_s"] = fill
-        tau = before.time_constant_s
-        if lag is not None and lag.identified and lag.std_s <= r.lag_max_std:
-            tau = _step(tau, lag.time_constant_s, r.lag_gain, r.lag_step, b["time_constant_s"])
-        new["time_constant_s"] = tau
+        new["time_constant_s"] = self._lag_step(before, lag) if self._lag_usable(lag) else before.time_constant_s
         after = replace(before, **new, shifts=before.shifts + 1)
         self.cells[key] = after
         return UpdateReport(key, True, "", before, after)
@@ -332,25 +334,37 @@ class AdaptationState:
         return {"friction_gain": max(mu_lo, min(mu_hi, level + applied)), "friction_trend": trend,
                 "friction_last": max(last_lo, min(last_hi, observed))}
 
-    def _rejection(self, cell: CellState, obs: ShiftObservation) -> str:
+    def _rejection(self, cell: CellState, obs: ShiftObservation) -> tuple[str, bool]:
+        """``(reason, unconverged)``: why the shift teaches nothing ("" if it does), and whether only an estimate
+        did not converge (the actuator's time constant may then still be learnt; not after a disturbance or an
+        outlier)."""
         r = self.rules
         if obs.disturbed:
-            return "disturbed shift (pedal change)"
+            return "disturbed shift (pedal change)", False
+        unconverged = ""
         for name, value, std in (("torque_bias", obs.torque_bias, obs.torque_bias_std),
                                  ("friction_gain", obs.friction_gain, obs.friction_gain_std)):
             if not (math.isfinite(value) and math.isfinite(std)):
-                return f"{name} estimate not finite"
-            if std > r.max_std:
-                return f"{name} estimate not converged (std {std:.3f} > {r.max_std:g})"
-            spread = r.outlier_sigma * math.hypot(std, r.cell_std(cell.shifts))
-            if abs(value - getattr(cell, name)) > spread:
-                return (f"outlier: {name} {value:.3f} is more than {r.outlier_sigma:g} sigma ({spread:.3f}) from the "
-                        f"learnt {getattr(cell, name):.3f}")
-        return ""
+                unconverged = unconverged or f"{name} estimate not finite"
+            elif std > r.max_std:
+                unconverged = unconverged or f"{name} estimate not converged (std {std:.3f} > {r.max_std:g})"
+            else:
+                spread = r.outlier_sigma * math.hypot(std, r.cell_std(cell.shifts))
+                if abs(value - getattr(cell, name)) > spread:
+                    return (f"outlier: {name} {value:.3f} is more than {r.outlier_sigma:g} sigma ({spread:.3f}) from "
+                            f"the learnt {getattr(cell, name):.3f}"), False
+        return unconverged, bool(unconverged)
+
+    def _lag_usable(self, lag: TimeConstantEstimate | None) -> bool:
+        return lag is not None and lag.identified and lag.std_s <= self.rules.lag_max_std
+
+    def _lag_step(self, cell: CellState, lag: TimeConstantEstimate) -> float:
+        r = self.rules
+        return _step(cell.time_constant_s, lag.time_constant_s, r.lag_gain, r.lag_step, r.bounds["time_constant_s"])
 
     def _lag_rejection(self, cell: CellState, lag: TimeConstantEstimate | None) -> str:
         r = self.rules
-        if lag is None or not lag.identified or lag.std_s > r.lag_max_std:
+        if not self._lag_usable(lag):
             return ""  # not measured well enough: kept, the rest of the shift is learnt
         spread = r.outlier_sigma * math.hypot(lag.std_s, r.lag_std(cell.shifts))
         if abs(lag.time_constant_s - cell.time_constant_s) > spread:

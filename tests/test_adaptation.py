@@ -146,3 +146,13 @@ def test_a_drift_of_the_friction_is_predicted_and_a_step_teaches_no_trend():
         step.update(KEY, _obs(beta=1.0, mu=0.8))
     c = step.cell(KEY)
     assert c.friction_trend == 0.0 and c.friction_gain == pytest.approx(0.8, abs=0.002)
+
+
+def test_an_unconverged_shift_still_teaches_the_time_constant_a_disturbed_one_does_not():
+    st = AdaptationState("seven-speed")
+    lag = TimeConstantEstimate(0.06, 0.001, 30)
+    r = st.update(KEY, _obs(std=0.3), lag)
+    assert not r.accepted and "not converged" in r.reason and "time_constant_s learnt" in r.reason
+    assert r.after.time_constant_s > r.before.time_constant_s and r.after.friction_gain == r.before.friction_gain
+    r = st.update(KEY, _obs(disturbed=True), lag)
+    assert not r.accepted and r.after.time_constant_s == r.before.time_constant_s
