@@ -51,11 +51,12 @@ true 0.8 with a fixed sign).  Here :math:`\bar\omega = (\omega_{in} + i_{old}\,\
 :math:`J_r` the inertia of the whole car at the input shaft in the old gear,
 :math:`T_{road}` the road load there, :math:`J_s` the speed-phase input inertia
 (:attr:`~shift_control.strategy.ShiftPlan.input_inertia`) and :math:`k_e` the clutch's static
-torque factor (oncoming: new gear; offgoing: old gear).  The capacities (actuator states) are
-integrated by the trapezoidal rule; :math:`\hat T_e` as the simulator's held input, the value read at
-a sample's end for the whole sample (the intervention steps at the sample instants: the PFDS blip
-is estimated 3-4 % closer so).  The known terms move to :math:`y`; each
-window gives a row :math:`y = \varphi^T \theta + v`:
+torque factor (oncoming: new gear; offgoing: old gear).  Every integral is trapezoidal over each
+sample; the engine torque's start value is the signal read there plus the step of the intervention
+commanded at that instant (the signal was read with the previous command:
+:meth:`FrictionTorqueEstimator.input_step`; without it the friction gain under a PFDS blip was up to 20 %
+off instead of at most 10 %).  The known terms move to :math:`y`; each window gives a row
+:math:`y = \varphi^T \theta + v`:
 
 .. math::
 
@@ -319,10 +320,20 @@ class FrictionTorqueEstimator:
             self._kind = kind
         if kind is None:
             return
-        self._window.append((t, w_in, w_out, engine_torque, oncoming_capacity, offgoing_capacity))
+        self._window.append((t, w_in, w_out, engine_torque, oncoming_capacity, offgoing_capacity, engine_torque))
         if kind == 1 and len(self._window) > self.settings.window:
             self._row(self._window)
             self._window = [self._window[-1]]
+
+    def input_step(self, step: float) -> None:
+        """The told engine torque steps by ``step`` [N m] at the last sample (a new intervention command).
+
+        The sample's signal was read with the previous command; the torque held over the sample
+        that begins there is that signal plus ``step`` (the start value of the trapezoid).
+        """
+        if self._window:
+            *head, start = self._window[-1]
+            self._window[-1] = (*head, start + float(step))
 
     def flush(self) -> None:
         """End the running old-gear segment now: its row is used at once, a new segment begins."""
@@ -333,13 +344,13 @@ class FrictionTorqueEstimator:
     def _row(self, win: list[tuple]) -> None:
         m, s = self.model, self.settings
         a = np.array(win)
-        t, w_in, w_out, te, c_on, c_off = a.T
+        t, w_in, w_out, te, c_on, c_off, te_start = a.T
         dt = np.diff(t)
 
         def integral(x):
             return float(np.sum(0.5 * (x[1:] + x[:-1]) * dt))
 
-        int_te = float(np.sum(te[1:] * dt))  # the input is held over a sample and read at its end
+        int_te = float(np.sum(0.5 * (te_start[:-1] + te[1:]) * dt))  # each sample from its start to its end
         int_on = integral(c_on) / m.oncoming_gain
         if self._kind == 0:  # rigid old gear: only the oncoming clutch's fill drags
             w = 0.5 * (w_in + m.from_ratio * w_out)
@@ -461,6 +472,10 @@ class EstimatingController:
     friction_rate
         Largest change per sample of the applied acting-clutch gain [-] (online: the estimate is
         followed at this rate, a step of the request would be a jerk).
+    intervention_input
+        The command's engine-torque intervention [N m], subtracted from the engine's torque: a new
+        value steps the torque at the sample instant, before the signal shows it (the estimator is
+        told, :meth:`FrictionTorqueEstimator.input_step`).
     pedal_signal, pedal_tolerance
         When the measurement has ``pedal_signal`` (the accelerator pedal the TCU reads [-]; None: not read), a
         shift in which it moved by more than ``pedal_tolerance`` between ``PREP``'s start and the
@@ -471,7 +486,7 @@ class EstimatingController:
                  online: bool = True, engine_signal: str = "e(engine_torque)", input_speed: str = "f(turbine)",
                  kiss_threshold: float = 1.0, expected_kiss_s: float = 0.13, factory=None,
                  replan_time: float = math.inf, friction_rate: float = 0.003, pedal_signal: str | None = "pedal",
-                 pedal_tolerance: float = 0.05):
+                 pedal_tolerance: float = 0.05, intervention_input: str = "tau_int"):
         if not isinstance(estimator, FrictionTorqueEstimator):
             raise EstimatorError(f"estimator must be a FrictionTorqueEstimator, found {type(estimator).__name__}")
         for name in ("machine", "on", "off"):
@@ -487,6 +502,7 @@ class EstimatingController:
         self.factory, self.replan_time = factory, float(replan_time)
         self.friction_rate = _number("friction_rate", friction_rate, nonnegative=True)
         self.pedal_signal = pedal_signal
+        self.intervention_input = intervention_input
         self.pedal_tolerance = _number("pedal_tolerance", pedal_tolerance, nonnegative=True)
         self.replanned_torque: float | None = None
         self._mu = float(estimator.prior[1])
@@ -495,6 +511,7 @@ class EstimatingController:
         self._kiss: float | None = None
         self._flare = 0.0
         self._pedal: tuple[float, float] | None = None  # (lowest, highest) in the shift
+        self._tau: float | None = None  # the intervention commanded in the previous sample [N m]
 
     def gains(self) -> tuple[float, float]:
         """``(beta, mu)`` applied now."""
@@ -547,6 +564,10 @@ class EstimatingController:
         s[f"cap({act})"] = mu * float(s[f"cap({act})"])
         s[f"cap({other})"] = self.other_gain * float(s[f"cap({other})"])
         cmd = inner(Measurement(meas.time, s, meas.locked))
+        tau = float(cmd.inputs.get(self.intervention_input, 0.0))
+        if self._tau is not None and tau != self._tau:  # the signal read now had the previous intervention
+            self.estimator.input_step(-(tau - self._tau) / beta)  # told units: true step over beta
+        self._tau = tau
         cap = dict(cmd.capacity)
         limit = getattr(inner, "limit", {})
         cap[act] = min(cap[act] / mu, limit.get(act, math.inf))
