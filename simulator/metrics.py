@@ -560,20 +560,23 @@ def _resolve_elements(results: Results, elements: Iterable[str] | None, lookup: 
 
 def constraint_violations(
     results: Results,
-    bounds: Mapping[str, tuple[float | None, float | None]],
+    bounds: Mapping[str, tuple[float | str | None, float | str | None]],
     *,
     window: tuple[float, float] | None = None,
     tol: float = 0.0,
 ) -> int:
     """Number of samples (within ``window``) at which at least one bounded signal is out of bounds.
 
-    ``bounds`` maps a signal to ``(lower, upper)``, either None for one-sided bounds; a sample
-    violates when ``x < lower - tol`` or ``x > upper + tol`` or ``x`` is NaN.
+    ``bounds`` maps a signal to ``(lower, upper)``: each a number, the name of another signal (a
+    bound that moves sample by sample, e.g. ``"tau_engine_full_load"``, the full-load torque at the
+    engine's present speed, as the upper bound of ``"tau_engine"``) or None for a one-sided bound;
+    a sample violates when ``x < lower - tol`` or ``x > upper + tol`` or ``x`` (or a signal bound)
+    is NaN.
 
     Raises
     ------
     UnknownSignalError
-        If a bounded signal is missing.
+        If a bounded signal or a signal bound is missing.
     """
     mask = _window_mask(results.time, window)
     bad = np.zeros(results.time.shape, dtype=bool)
@@ -581,11 +584,18 @@ def constraint_violations(
         x = np.asarray(results[name], dtype=float)
         v = np.isnan(x)
         if lo is not None:
-            v |= x < lo - tol
+            lo = _bound_values(results, lo)
+            v |= ~(x >= lo - tol)
         if hi is not None:
-            v |= x > hi + tol
+            hi = _bound_values(results, hi)
+            v |= ~(x <= hi + tol)
         bad |= v
     return int(np.count_nonzero(bad & mask))
+
+
+def _bound_values(results: Results, bound: float | str) -> np.ndarray | float:
+    """A bound as a number or, when it names a signal, that signal's samples."""
+    return np.asarray(results[bound], dtype=float) if isinstance(bound, str) else float(bound)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -219,6 +219,16 @@ def test_constraint_violations_count_samples():
         constraint_violations(r, {"z": (0.0, 1.0)})
 
 
+def test_a_bound_may_be_another_signal():
+    # the engine torque against the full-load torque at its present speed (it moves in a shift)
+    r = Results(np.arange(5.0), {"tau": [100.0, 200.0, 251.0, 240.0, 300.0],
+                                 "full": [250.0, 250.0, 250.0, 230.0, np.nan]})
+    assert constraint_violations(r, {"tau": (None, "full")}) == 3  # 251 > 250, 240 > 230, a NaN bound
+    assert constraint_violations(r, {"tau": ("full", None)}) == 3  # 100 and 200 below, a NaN bound
+    with pytest.raises(UnknownSignalError, match="'limit'"):
+        constraint_violations(r, {"tau": (None, "limit")})
+
+
 # --- the summary ----------------------------------------------------------------------------
 
 
