@@ -23,24 +23,40 @@ rows gives :math:`\hat a = \sum e_{k+1} e_k / \sum e_k^2`, its standard deviatio
 
 **Compensation** (:class:`LagCompensator`, :class:`LagCompensatingController`).  The controller
 keeps its nominal actuator (its MPC prediction model, feedforward lead, preview and trajectory
-lead are tuned for :math:`\tau_0`); the request it makes, :math:`r`, is turned into the request
-:math:`u` that makes the actuator of time constant :math:`\hat\tau` follow :math:`r` as the
-nominal one would (model matching, :math:`u = \frac{1 + \hat\tau s}{1 + \tau_0 s}\,r` in
-continuous time).  Exactly, per sample, with :math:`a_0 = e^{-\Delta t/\tau_0}`:
+lead are tuned for :math:`\tau_0`); the request it makes, :math:`r`, gets the lead that makes the
+actuator of time constant :math:`\hat\tau` follow the *slow* part of :math:`r` as the nominal
+one would.  Model matching of the whole request, :math:`u = \frac{1 + \hat\tau s}{1 + \tau_0 s}\,r`,
+would also amplify its fast part (the speed-sensor noise a PID passes on) by
+:math:`\hat\tau/\tau_0`; the lead is therefore taken from :math:`r_s = r/(1 + \tau_0 s)`, what the
+nominal actuator passes, and added to :math:`r`:
 
 .. math::
 
-    m_{k+1} = a_0\,m_k + (1 - a_0)\,r_k,\qquad
-    u_k = \operatorname{clip}\Big(\frac{m_{k+1} - \hat a\,M_k}{1 - \hat a},\; \min(r_k, u_{floor}),\; u_{max}\Big),
-    \qquad M_{k+1} = \hat a\,M_k + (1 - \hat a)\,u_k,
+    u = r + \Big(\frac{1 + \hat\tau s}{1 + \tau_0 s} - 1\Big) r_s
+      = r + \frac{(\hat\tau - \tau_0)\,s}{(1 + \tau_0 s)^2}\, r,
 
-:math:`m` the nominal actuator's response to :math:`r`, :math:`M` the real one's to :math:`u`
-(equal to :math:`m` while :math:`u` is not clipped; after a clip :math:`M` catches up as fast as
-the limits allow).  A positive request stays positive (at least :math:`\min(r_k, u_{floor})`): a
+whose response through the slow actuator is the nominal one to first order in :math:`s`
+(:math:`1 - \tau_0 s`) and whose high-frequency gain is 1.  Per sample, exactly for the matching
+part, with :math:`a_0 = e^{-\Delta t/\tau_0}` and :math:`\hat a = e^{-\Delta t/\hat\tau}`:
+
+.. math::
+
+    r_{s,k} = a_0\,r_{s,k-1} + (1 - a_0)\,r_k,\qquad
+    m_{k+1} = a_0\,m_k + (1 - a_0)\,r_{s,k},\qquad
+    v_k = \frac{m_{k+1} - \hat a\,M_k}{1 - \hat a},\qquad M_{k+1} = \hat a\,M_k + (1 - \hat a)\,v_k,
+
+    u_k = \operatorname{clip}\big(r_k + v_k - r_{s,k},\; \min(r_k, u_{floor}),\; u_{max}\big),
+
+(:math:`m` the nominal actuator's response to :math:`r_s`, :math:`M` the slow one's to :math:`v`,
+equal to :math:`m`).  A positive request stays positive (at least :math:`\min(r_k, u_{floor})`): a
 zero request releases the clutch, whose chamber then drains and must fill again, so a faster fall
 towards a lower level must not pass through zero; a zero request is sent as zero.  The dead time
-is the same on both sides and drops out.  With
-:math:`\hat\tau = \tau_0` the compensator passes :math:`r` through unchanged.
+is the same on both sides and drops out.  With :math:`\hat\tau = \tau_0` the compensator passes
+:math:`r` through unchanged.
+
+Measured (experiment 5, actuator lag x2, 2 rpm noise, 5th adapted shift, peak jerk over nominal):
+3 -> 4 POUS MIMO MPC 1.16 with the whole request matched, 0.90 with the lead from :math:`r_s`;
+PID 1.11 / 1.07; 3 -> 2 PFDS PID 1.18 / 1.26.
 """
 
 from __future__ import annotations
@@ -145,7 +161,7 @@ def identify_time_constant(requests, capacities, dt: float, dead_time: float, *,
 
 
 class LagCompensator:
-    """Model matching of one element's requests: the actuator of :math:`\\hat\\tau` follows them as :math:`\\tau_0`'s.
+    """A lead on one element's requests: the :math:`\\hat\\tau` actuator follows their slow part as :math:`\\tau_0`'s.
 
     Parameters
     ----------
@@ -170,23 +186,23 @@ class LagCompensator:
             raise ShiftControlError(f"limit must be a positive number [N m], found {limit!r}")
         self.limit = float(limit)
         self.floor = check_finite("floor", floor, positive=True)
-        self._m: float | None = None
-        self._M = 0.0
+        self._rs: float | None = None
+        self._m = self._M = 0.0
 
     def __call__(self, request: float) -> float:
         """The request to send for the controller's ``request`` [N m] (one call per sample)."""
         r = float(request)
         if not math.isfinite(r):
             raise ShiftControlError(f"request must be a finite number [N m], found {request!r}")
-        if self._m is None:  # the steady state of the first request
-            self._m = self._M = r
-        self._m = self.a0 * self._m + (1.0 - self.a0) * r
+        if self._rs is None:  # the steady state of the first request
+            self._rs = self._m = self._M = r
+        self._rs = self.a0 * self._rs + (1.0 - self.a0) * r
+        self._m = self.a0 * self._m + (1.0 - self.a0) * self._rs
+        v = (self._m - self.a * self._M) / (1.0 - self.a)
+        self._M = self.a * self._M + (1.0 - self.a) * v
         if r <= 0.0:
-            u = 0.0  # a release stays a release
-        else:
-            u = min(max((self._m - self.a * self._M) / (1.0 - self.a), min(r, self.floor)), self.limit)
-        self._M = self.a * self._M + (1.0 - self.a) * u
-        return u
+            return 0.0  # a release stays a release
+        return min(max(r + v - self._rs, min(r, self.floor)), self.limit)
 
 
 class LagCompensatingController:

@@ -59,9 +59,22 @@ def test_compensated_slow_actuator_follows_the_nominal_one():
     comp = LagCompensator(DT, DEFAULT_ACTUATOR.time_constant, 0.06)
     sent = [comp(x) for x in r]
     compensated = _run(_actuator(0.06), sent)[1]
-    assert np.max(np.abs(slow - nominal)) > 40.0  # the lag x2 trails the ramp by tens of N m
-    assert np.max(np.abs(compensated - nominal)) < 1.0
+    t = np.arange(len(r)) * DT
+
+    def settled(y):  # first time after the ramp within 5 N m of its end
+        return t[np.nonzero((t > 0.12) & (np.abs(y - 250.0) < 5.0))[0][0]]
+
+    assert np.max(np.abs(slow - nominal)) > 50.0  # the lag x2 trails the ramp by tens of N m
+    assert np.max(np.abs(compensated - nominal)) < 0.35 * np.max(np.abs(slow - nominal))
+    assert settled(slow) - settled(nominal) > 0.08 and abs(settled(compensated) - settled(nominal)) < 0.025
     assert max(sent) > max(r)  # a lead: the request overshoots the ramp's end
+
+
+def test_the_lead_does_not_amplify_fast_request_noise():
+    comp = LagCompensator(DT, DEFAULT_ACTUATOR.time_constant, 0.06)
+    noisy = 100.0 + 10.0 * (-1.0) ** np.arange(200)  # noise at the Nyquist frequency on a held request
+    sent = np.array([comp(x) for x in noisy])[100:]
+    assert np.max(np.abs(sent - 100.0)) < 13.0  # gain 1.16 (matching the whole request: 1.98)
 
 
 def test_compensator_keeps_a_positive_request_positive_and_a_release_a_release():
