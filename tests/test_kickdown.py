@@ -121,3 +121,21 @@ def test_the_mimo_mpc_completes_a_kick_down_along_the_path_with_no_violation():
     cut = np.asarray(run.signals["tau_int"])
     assert np.all(np.isfinite(cut)) and cut.min() >= -1e-9 and cut.max() <= ctl.kickdown.cmax * 200.0 + 1e-6
     assert np.isfinite(m["peak_jerk_mps3"]) and np.isfinite(m["clutch_energy_J"])
+
+
+def test_no_kick_down_path_is_planned_through_an_open_converter_or_for_another_shift_type():
+    from bondshift.experiments import plan_for
+    from bondshift.results import POINTS, scenario_of
+    from shift_control.registry import ShiftContext, build
+
+    def context(p, **kw):
+        return ShiftContext(p, max_engine_torque=300.0, capacity_limit={e: 741.0 for e in (p.oncoming, p.offgoing)},
+                            **kw)
+
+    plan = plan_for(scenario_of("5", "4", POINTS[ShiftType.PODS][0]))
+    closed = build("mimo_mpc", context(plan))
+    opened = build("mimo_mpc", context(plan, lockup_open=True))
+    upshift = build("mimo_mpc", context(_plan("3", "4", ShiftType.POUS)))
+    assert isinstance(closed.kickdown, KickDownPath) and closed.machine.settings.reinst_time == closed.kickdown.t_r
+    assert opened.kickdown is None and opened.law.kickdown is None and opened.machine.settings.reinst_time == 0.15
+    assert upshift.kickdown is None and upshift.trajectory is not None
