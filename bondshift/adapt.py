@@ -30,7 +30,8 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
-from gearbox_models.actuator import DEFAULT_ACTUATOR
+from gearbox_models.actuator import DEFAULT_ACTUATOR, HydraulicActuator
+from shift_control.actuator_adaptation import LagCompensatingController
 from shift_control.adaptation import AdaptationRules, AdaptationState, cell_key, load_state
 from shift_control.estimation import EstimatingController, EstimatorModel, EstimatorSettings, FrictionTorqueEstimator
 
@@ -315,6 +316,10 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
         expected_kiss_s=DEFAULT_ACTUATOR.fill_time + DEFAULT_ACTUATOR.dead_time + plant.dt,
         factory=(lambda torque: _tcu_controller(kind, belief(torque), pedal, duration, cell, base)) if power_on
         else None, replan_time=T_START - plant.dt, pedal_signal="pedal" if pedal_sensor else None)
+    # the TCU's pressure layer: requests compensated for the cell's learnt actuator time constant
+    ctl = LagCompensatingController(ctl, ctl.on, (ctl.on, ctl.off), dt=plant.dt,
+                                    model_time_constant=DEFAULT_ACTUATOR.time_constant,
+                                    time_constant=cell.time_constant_s, limits=getattr(ctl.inner, "limit", {}))
     at, new_pedal = pedal_change if pedal_change is not None else (math.inf, None)
     # the sensors' errors inside, the driver (and the TCU's pedal sensor) outside: the scenario's own sensing off
     stack = PedalDriver(SensedController(ctl, plant, pedal), pedal, T_START + at, new_pedal)
@@ -326,6 +331,9 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
     m["completed"] = bool(GEARBOX_PREFIX + plan.oncoming in final and GEARBOX_PREFIX + plan.offgoing not in final)
     m["_run"], m["_estimator"] = run, est
     m["phase_timeouts"] = int(inner.machine.timeouts)
+    act = HydraulicActuator(clutch=plant.params.gearbox.pack(plan.oncoming))  # the oncoming pack: k_T, limit
+    m["_lag"] = ctl.identify(DEFAULT_ACTUATOR.dead_time, max_capacity=act.max_capacity,
+                             max_step=act.k_torque * DEFAULT_ACTUATOR.rate_limit * plant.dt)
     m["pedal_moved"] = ctl.pedal_moved
     return m, ctl.observation(), key
 
@@ -402,10 +410,11 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
         row.update(index=i + 1, friction_scale=plant.friction_scale, cell_key=key,
                    estimate={"torque_bias": obs.torque_bias, "friction_gain": obs.friction_gain,
                              "fill_delay_s": obs.fill_delay_s, "flare_rpm": obs.flare_rpm,
+                             "time_constant_s": m["_lag"].time_constant_s if m["_lag"].identified else None,
                              "disturbed": obs.disturbed,
                              "pedal_moved": m["pedal_moved"]})
         if adapt:
-            rep = state.update(key, obs)
+            rep = state.update(key, obs, m["_lag"])
             row["update"] = {"accepted": rep.accepted, "reason": rep.reason}
             row["cell"] = {k: v for k, v in vars(rep.after).items()}
         if keep_runs:

@@ -284,10 +284,11 @@ def calibrated_controller(calibration: Calibration, scenario, pedal: float, cont
 
 
 # ----------------------------------------------------------------------------- reading
-def _parse_shift(name: str, where: str) -> tuple[str, str]:
+def _parse_shift(name: str, where: str, gearbox: str | None = None) -> tuple[str, str]:
     from gearbox_models.gearboxes import as_gearbox
 
-    table = as_gearbox(None).table  # calibration files are of the default gearbox (the thesis')
+    # calibration files are of the default gearbox (the thesis'); a tuning file's of its [tuning] gearbox
+    table = as_gearbox(gearbox).table
     parts = str(name).replace("->", "-").split("-")
     if len(parts) != 2 or not all(p.strip() for p in parts):
         raise CalibrationError(f"{where}: a shift is written FROM-TO (e.g. '3-4'), found {name!r}")
@@ -355,9 +356,11 @@ def calibration_from_dict(data: Any, name: str = "calibration") -> Calibration:
     if not shifts_data:
         raise CalibrationError(f"{name}: no shifts: a calibration needs at least one [shifts.\"FROM-TO\"] table")
     shifts: dict[tuple[str, str], ShiftCalibration] = {}
+    record = data.get("tuning")
+    gearbox = record.get("gearbox") if isinstance(record, Mapping) and isinstance(record.get("gearbox"), str) else None
     for shift_name, s in shifts_data.items():
         where = f"{name}: shifts.{shift_name}"
-        key = _parse_shift(shift_name, where)
+        key = _parse_shift(shift_name, where, gearbox)
         if key in shifts:
             raise CalibrationError(f"{where}: the {key[0]}-{key[1]} shift is given twice")
         s = _table(s, where)

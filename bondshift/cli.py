@@ -413,7 +413,16 @@ _mount_export()
 
 @app.command()
 def adapt(
-    shift: Annotated[str, typer.Option("--shift", help="The shift FROM-TO (3-4 so far).")] = "3-4",
+    shift: Annotated[str, typer.Option("--shift", help="The shift FROM-TO, any single swap (3-4, 5-4 ...).")] = "3-4",
+    shift_type: Annotated[
+        str | None,
+        typer.Option("--type", help="POUS, PODS, PFUS or PFDS: without --torque/--pedal/--speed, the type's operating "
+                     "point of experiment 6; with them, checked against the type they give."),
+    ] = None,
+    speed: Annotated[float | None, typer.Option("--speed", help="Engine speed before the shift [rpm].")] = None,
+    torque: Annotated[float | None, _TORQUE] = None,
+    pedal: Annotated[float | None, _PEDAL] = None,
+    gearbox: Annotated[str, _GEARBOX] = "",
     controller: Annotated[str, typer.Option("--controller", "-c", help="mimo_mpc, mpc or pid.")] = "mimo_mpc",
     vary: Annotated[
         list[str] | None,
@@ -431,11 +440,12 @@ def adapt(
     """Run consecutive shifts on a varied plant with online estimation and shift-to-shift adaptation.
 
     Examples: `bondshift adapt --shift 3-4 -c mimo_mpc --vary friction=0.8 --vary torque_estimate=1.2 --shifts 10`,
-    `bondshift adapt -c pid --vary fill_volume=1.2 --no-adapt --json`
+    `bondshift adapt -c pid --vary fill_volume=1.2 --no-adapt --json`, `bondshift adapt --shift 5-4 --type PFDS`
     """
     from .adapt import run_command
 
-    typer.echo(run_command(shift, controller, vary or [], shifts, not no_adapt, state, as_json))
+    typer.echo(run_command(shift, controller, vary or [], shifts, not no_adapt, state, as_json, shift_type=shift_type,
+                           speed=speed, torque=torque, pedal=pedal, gearbox=gearbox))
 
 
 @app.command("models")

@@ -568,7 +568,7 @@ def shift_controller(kind: str, plan, inputs: Mapping[str, float], dt: float, t_
             e_max = plan.input_torque if lockup_open else shift_full_load_limit(plan, params)
             plant_side = dict(signals=SignalNames(**names), params=params, max_engine_torque=e_max)
     context = ShiftContext(plan, dt=dt, inputs=dict(inputs), capacity_limit=limits, held=held,
-                           element_prefix=GEARBOX_PREFIX, t_start=t_start, **plant_side)
+                           element_prefix=GEARBOX_PREFIX, t_start=t_start, lockup_open=lockup_open, **plant_side)
     return build(kind, context, values)
 
 

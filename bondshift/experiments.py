@@ -22,9 +22,10 @@ Metrics added to those of :func:`~bondshift.scenarios.run_shift`
 ----------------------------------------------------------------
 ``constraint_violations``
     Samples of the shift window (PREP .. REINST) at which a clutch capacity is outside
-    :math:`[0, T_{max}]` of its pack, the engine torque intervention is outside
-    :math:`[-(T_{full} - T_{in}), c_{max} T_{in}]` (cut by at most :math:`c_{max}`, raised at
-    most to the full-load torque, :func:`bondshift.scenarios.full_load_limit`), or the engine
+    :math:`[0, T_{max}]` of its pack, the engine torque intervention cuts more than
+    :math:`c_{max} T_{in}`, the engine torque is above the full-load torque at its present
+    speed (the signal ``tau_engine_full_load``; the drag and the full load move with the
+    engine speed during a shift), or the engine
     (input) speed flares more than :data:`FLARE_RPM` above its value at the start of the speed phase.
 ``solver_failures``, ``step_time_median_us``, ``step_time_p99_us``
     From the controller (:meth:`shift_control.closed_loop.ShiftController.stats`); the
@@ -72,7 +73,6 @@ from .scenarios import (
     ShiftScenario,
     build_plant,
     final_locked,
-    full_load_limit,
     gear_numbers,
     initial_state,
     run_shift,
@@ -234,9 +234,9 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
     packs = run.scenario.params.gearbox.packs
     bounds = {f"cap_{e}": (0.0, pack.max_dynamic_torque) for e, pack in packs.items() if f"cap_{e}" in res.signals}
     # the engine may be cut by at most c_max of its torque (not at all when it drags), and raised up to its
-    # full-load torque
-    boost = full_load_limit(run.scenario) - run.scenario.engine_torque
-    bounds["tau_int"] = (-boost * (1 + 1e-9), MAX_CUT_FRACTION * max(run.scenario.engine_torque, 0.0))
+    # full-load torque at its present speed (the drag and the full load move with the speed in the shift)
+    bounds["tau_int"] = (None, MAX_CUT_FRACTION * max(run.scenario.engine_torque, 0.0))
+    bounds["tau_engine"] = (None, "tau_engine_full_load")
     m = compute_metrics(res, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
                         clutch_elements=tuple(run.metrics["clutch_energy_by_element_J"]), bounds=bounds).as_dict()
     out = {"constraint_violations": m["constraint_violations"]}
@@ -266,6 +266,7 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
     for k in ("step_time_median_us", "step_time_p99_us", "law_time_median_us", "law_time_p99_us"):
         out[k] = float(stats.get(k, math.nan))
     out["phase_timeouts"] = int(stats.get("phase_timeouts", 0))
+    out["landing_replans"] = int(stats.get("landing_replans", 0))  # an overdue POUS landing re-planned (speed_laws)
     trace = getattr(controller, "trace", None)
     out["speed_tracking_rms_rads"] = _tracking_rms(controller) if trace else math.nan
     return out
@@ -297,11 +298,18 @@ def cost_target(controller, scenario: ShiftScenario, duration: float) -> float:
     torque and the acting clutch can do (an STS shift is driven by the input torque alone, a
     PFDS by a blip within full load): their target is the duration of the profile the
     controller tracked (:func:`bondshift.compare.speed_phase_target`'s), ``duration`` when it
-    has none (the ramp).
+    has none (the ramp), or the duration the law plans its phase for when it says so
+    (``law.speed_phase_duration``: a PFDS landing stretches the MIMO MPC's profile past its
+    phase's end, :mod:`shift_control.landing`).
     """
     from .compare import _speed_profile
 
-    profile = _speed_profile(controller) if scenario.shift_type is not ShiftType.POUS else None
+    if scenario.shift_type is ShiftType.POUS:
+        return float(duration)
+    planned = getattr(getattr(controller, "law", None), "speed_phase_duration", None)
+    if planned is not None:  # a law whose profile runs past the phase's end (shift_control.landing)
+        return float(planned)
+    profile = _speed_profile(controller)
     return float(profile.duration) if profile is not None else float(duration)
 
 

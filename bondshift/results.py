@@ -49,6 +49,7 @@ __all__ = [
     "GEARBOX_TAGS",
     "HEAT_TARGET",
     "JERK_TARGET",
+    "LANDING_BOX",
     "PAIR_TUNINGS",
     "POINTS",
     "SEARCH_BOXES",
@@ -71,6 +72,7 @@ __all__ = [
     "tune_pair",
     "tune_type",
     "tuning_scenario",
+    "type_box",
     "verdict",
 ]
 
@@ -125,8 +127,14 @@ SEARCH_BOXES: Mapping[str, Mapping[str, tuple[float, float]]] = {
     "mimo_mpc": {"r_clutch": (1e-3, 10.0), "r_engine": (1e-3, 10.0), "r_du_clutch": (0.05, 100.0),
                  "r_du_engine": (0.05, 50.0), "disturbance_noise": (1e-2, 10.0)},
     "pid": {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3)},
+    "mpc": {"r_clutch": (1e-3, 10.0), "r_du_clutch": (0.05, 100.0), "disturbance_noise": (1e-2, 10.0)},
 }
-"""The log10 box of :func:`tune_type` per controller (the other settings: the POUS default tuning's)."""
+"""The log10 box of :func:`tune_type` per controller (the other settings: the POUS default tuning's; ``mpc``: the
+MIMO MPC's clutch weights and noise, the SISO law's only weights besides the horizon)."""
+
+LANDING_BOX: Mapping[str, tuple[float, float]] = {"landing_exponent": (2.0, 10.0)}
+"""Added to the ``mpc`` box in a PFDS: the exponent of its landing on the synchronisation band (the MIMO MPC's is its
+trajectory's, ``trajectory_exponent``, in the same range); the search starts at the MIMO MPC's."""
 
 TRAJECTORY_BOX: Mapping[str, tuple[float, float]] = {"trajectory_handover_time": (0.06, 0.25),
                                                      "trajectory_exponent": (2.0, 10.0)}
@@ -207,22 +215,35 @@ def _objects(controller: str, values: Mapping[str, float]) -> dict:
 
     if controller == "pid":
         return {"gains": PIDGains(**values)}
+    if controller == "mpc":  # the other settings mpc.toml's (its own PFDS/PODS/PFUS tunings come from this)
+        return {"tuning": replace(tunings.MPC_TUNING, **values), "tuning_name": "default"}
     return {"tuning": replace(tunings.MIMO_MPC_TUNING, **values)}
 
 
-def _start(controller: str) -> dict[str, float]:
+def _start(controller: str, box: Mapping[str, tuple[float, float]] | None = None) -> dict[str, float]:
     from shift_control import tunings
 
-    base = tunings.DEFAULT_GAINS if controller == "pid" else tunings.MIMO_MPC_TUNING
-    return {k: float(getattr(base, k)) for k in SEARCH_BOXES[controller]}
+    base = {"pid": tunings.DEFAULT_GAINS, "mpc": tunings.MPC_TUNING}.get(controller, tunings.MIMO_MPC_TUNING)
+    out = {k: float(getattr(base, k)) for k in SEARCH_BOXES[controller]}
+    if box is not None and "landing_exponent" in box:  # from the MIMO MPC's landing
+        out["landing_exponent"] = float(tunings.tuning("mimo_mpc", "default").values["trajectory_exponent"])
+    return out
+
+
+def type_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
+    """The box of :func:`tune_type`: :data:`SEARCH_BOXES`, and :data:`LANDING_BOX` for ``mpc`` in a PFDS."""
+    box = dict(SEARCH_BOXES[controller])
+    if controller == "mpc" and ShiftType(shift_type) is ShiftType.PFDS:
+        box.update(LANDING_BOX)
+    return box
 
 
 def tune_type(controller: str, shift_type: ShiftType | str, *, n_screen: int = 16, max_evaluations: int = 80,
               progress=None):
-    """Tune ``controller`` (``pid`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: the procedure of its tuning file.
+    """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its tuning file's procedure.
 
-    :func:`shift_control.tuning.log_search` over :data:`SEARCH_BOXES` from the POUS default's values
-    (``pid.toml``'s gains, ``mimo_mpc.toml``'s weights), ``n_screen`` screening points (seed 0),
+    :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values
+    (``pid.toml``'s gains, ``mpc.toml``'s or ``mimo_mpc.toml``'s weights), ``n_screen`` screening points (seed 0),
     ``max_evaluations`` in all, on the mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked,
     the feasible profile's duration the target, the project's scales) over the type's
     :data:`TUNING_SCENARIOS` at its first point.
@@ -247,8 +268,8 @@ def tune_type(controller: str, shift_type: ShiftType | str, *, n_screen: int = 1
             progress(values, c)
         return c
 
-    res = log_search(cost, SEARCH_BOXES[controller], x0=_start(controller), n_screen=n_screen,
-                     max_evaluations=max_evaluations)
+    box = type_box(controller, t)
+    res = log_search(cost, box, x0=_start(controller, box), n_screen=n_screen, max_evaluations=max_evaluations)
     return res, records
 
 

@@ -22,6 +22,8 @@ generic :mod:`controllers`:
 * :mod:`shift_control.estimation`: online estimation of the friction gain and the
   engine-torque error inside a shift;
 * :mod:`shift_control.adaptation`: shift-to-shift adaptation per shift and operating point;
+* :mod:`shift_control.actuator_adaptation`: the actuator's time constant, identified from a
+  shift and compensated in the next;
 * :mod:`shift_control.errors`: the error they raise.
 
 May import :mod:`bondgraph`, :mod:`gearbox_models`, :mod:`codegen`, :mod:`simulator` and

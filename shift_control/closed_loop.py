@@ -91,6 +91,7 @@ from shift_control.pid_shift import PIDShiftSettings, shift_command
 
 from .errors import ShiftControlError
 from .errors import check_finite as _check
+from .kickdown import KickDownPath
 from .phases import Phase
 from .speed_laws import ShiftSignals, SignalNames, SpeedPhaseLaw
 from .strategy import PhaseMachine, PhaseSettings, ShiftPlan
@@ -151,9 +152,12 @@ class ShiftController:
                  element_prefix: str = "", inputs: Mapping[str, float] | None = None,
                  intervention_input: str = "tau_int", capacity_limit: Mapping[str, float] | None = None,
                  held: Mapping[str, float] | None = None, signals: SignalNames = _SIGNALS,
-                 trajectory: OutputTorquePath | None = None):
+                 trajectory: OutputTorquePath | KickDownPath | None = None):
         if not isinstance(plan, ShiftPlan):
             raise ShiftControlError(f"plan must be a ShiftPlan, found {type(plan).__name__}")
+        self.kickdown = trajectory if isinstance(trajectory, KickDownPath) else None
+        if self.kickdown is not None:  # a kick-down's path (shift_control.kickdown) checks its own shift type
+            trajectory = None
         if trajectory is not None and not isinstance(trajectory, OutputTorquePath):
             raise ShiftControlError(f"trajectory must be an OutputTorquePath, found {type(trajectory).__name__}")
         self.trajectory = trajectory
@@ -250,6 +254,8 @@ class ShiftController:
             self._entry = (t, self._req[0], self._req[2])
             if phase is Phase.TORQUE and self.trajectory is not None:
                 self.trajectory.start_torque_phase(t, self.dt)
+            if phase is Phase.TORQUE and self.kickdown is not None:
+                self.kickdown.start_torque_phase(t, self.dt, sig.acting_capacity, sig.oncoming_capacity)
             if phase is Phase.SPEED:
                 duration = self.law.start(t, sig)
                 self.machine.speed_timeout = max(self.machine.speed_timeout, duration + self.s.timeout_margin)
@@ -264,7 +270,9 @@ class ShiftController:
         if phase is None:
             return 0.0, self.off_clamp, 0.0
         if phase is Phase.PREP:
-            return s.fill_request, self.off_hold, 0.0
+            return s.fill_request, self.off_hold if self.kickdown is None else self.kickdown.prep_offgoing(), 0.0
+        if phase is Phase.TORQUE and self.kickdown is not None:
+            return self.kickdown.torque_phase(t, on0, sig.oncoming_capacity, sig.acting_capacity, s.fill_request)
         if phase is Phase.TORQUE and self.trajectory is not None:
             return self.trajectory.torque_phase(t, on0, sig.oncoming_capacity, s.fill_request)
         if phase is Phase.TORQUE and not self.tss:
@@ -288,7 +296,8 @@ class ShiftController:
             return req.oncoming, 0.0, req.cut
         if phase is Phase.REINST:
             r = min(1.0, (t - t0) / self.machine.settings.reinst_time)
-            cut = self.trajectory.reinstatement_cut(cut0, r) if self.trajectory is not None else (1.0 - r) * cut0
+            path = self.trajectory if self.trajectory is not None else self.kickdown
+            cut = path.reinstatement_cut(cut0, r) if path is not None else (1.0 - r) * cut0
             return on0 + r * (self._clamp(meas) - on0), 0.0, cut
         return self._clamp(meas), 0.0, 0.0
 

@@ -58,6 +58,12 @@ class MPCTuning:
     geometric_blocks
         Move blocks from :attr:`blocks` (default); False: the settings' default, moves in
         the first ``Nc - 1`` samples and the last held to the end (MATLAB's, the thesis').
+    landing_exponent
+        SISO law (``mpc``) in a power-off downshift only: land on the phase's synchronisation
+        band at the feasible duration with the front-loaded profile of this exponent
+        :math:`\\ge 2` (:func:`~shift_control.landing.band_landing`); 0 (default): the quintic to
+        :math:`-s_l`, which enters the band at about 0.82 of the duration.  The MIMO law takes
+        its planned trajectory's exponent instead (``trajectory_exponent``).
     """
 
     Np: int = 30
@@ -78,6 +84,7 @@ class MPCTuning:
     clutch_target: float = 1.0
     feedforward: bool = True
     geometric_blocks: bool = True
+    landing_exponent: float = 0.0
 
     def __post_init__(self):
         for name in ("Np", "Nc"):
@@ -91,6 +98,10 @@ class MPCTuning:
         for name in ("y_scale", "u_scale", "du_max_clutch", "du_max_engine", "disturbance_noise",
                      "measurement_noise", "clutch_target"):
             _check(f"MPC tuning {name}", getattr(self, name), positive=True)
+        le = _check("MPC tuning landing_exponent", self.landing_exponent, non_negative=True)
+        if 0 < le < 2:
+            raise ShiftControlError(f"MPC tuning landing_exponent must be 0 (the quintic) or >= 2 (a band landing), "
+                                    f"found {self.landing_exponent!r}")
         for name in ("feedforward", "geometric_blocks"):
             if not isinstance(getattr(self, name), bool):
                 raise ShiftControlError(f"MPC tuning {name} must be True or False, found {getattr(self, name)!r}")

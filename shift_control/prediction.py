@@ -23,6 +23,7 @@ __all__ = [
     "SpeedPhaseShift",
     "model_disturbances",
     "speed_phase_model",
+    "vehicle_output_inertia",
 ]
 
 OUTPUT_NAMES = ("w_in", "w_out")
@@ -98,9 +99,19 @@ def _gearbox_inputs(gb) -> tuple[str, ...]:
     return (*(f"tau_{e}" for e in gb.element_names), "tau_out", "tau_in")
 
 
+def vehicle_output_inertia(params) -> float:
+    """The vehicle's inertia seen at the gearbox output [kg m^2]: :math:`(m r_w^2 + J_w) / i_{fd}^2`.
+
+    The car's mass :math:`m` [kg] at the rolling radius :math:`r_w` [m] and the wheels' inertia
+    :math:`J_w` [kg m^2], through the final drive :math:`i_{fd}` (the half shafts taken as rigid).
+    """
+    return (params.vehicle_mass * params.wheel_radius ** 2 + params.wheel_inertia) / params.final_drive_ratio ** 2
+
+
 @cache
-def _gearbox_functions(params, locked: tuple[str, ...]):
-    """Generated functions of a gearbox mode (``locked`` elements), engine side lumped into the input member."""
+def _gearbox_functions(params, locked: tuple[str, ...], output_inertia: float = 0.0):
+    """Generated functions of a gearbox mode (``locked`` elements), engine side lumped into the input member
+    and ``output_inertia`` [kg m^2] (the vehicle, :func:`vehicle_output_inertia`; 0: none) into the output member."""
     from dataclasses import replace
 
     from codegen import make_functions
@@ -108,10 +119,13 @@ def _gearbox_functions(params, locked: tuple[str, ...]):
     gb = params.gearbox
     inertias = dict(gb.inertias)
     inertias[gb.input] = inertias[gb.input] + params.engine_pump_inertia + params.turbine_inertia
+    if output_inertia:
+        inertias[gb.output] = inertias[gb.output] + float(output_inertia)
     graph = replace(gb, inertias=tuple(inertias.items())).bond_graph()
     outputs = dict(zip(OUTPUT_NAMES, (f"f({gb.inertia_element(gb.input)})", f"f({gb.inertia_element(gb.output)})"),
                        strict=True))
-    name = "_".join(("".join(c if c.isalnum() else "_" for c in gb.name), "mode", *locked))
+    name = "_".join(("".join(c if c.isalnum() else "_" for c in gb.name), "mode", *locked,
+                     *(("vehicle",) if output_inertia else ())))
     return make_functions(graph.derive({e: "locked" for e in locked}), outputs, parameters={}, jacobians=False,
                           inputs=list(_gearbox_inputs(gb)), name=name)
 
@@ -171,7 +185,7 @@ class ModelInversion:
 
 
 def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuator=None,
-                      shift: SpeedPhaseShift | None = None) -> LinearPredictionModel:
+                      shift: SpeedPhaseShift | None = None, output_inertia: float = 0.0) -> LinearPredictionModel:
     """The MPC's prediction model of a shift's speed phase (3 -> 4 by default; cached per powertrain, dt, MVs).
 
     For any shift (``shift``, :meth:`SpeedPhaseShift.of` a plan) the mode locks the staying elements,
@@ -209,20 +223,32 @@ def speed_phase_model(params=None, dt: float = 0.01, mimo: bool = False, actuato
     actuator
         The oncoming clutch's :class:`~gearbox_models.actuator.HydraulicActuator` (default
         the default actuator of the Cl1 pack).
+    output_inertia
+        Inertia added to the output member [kg m^2]: 0 (default) is the gearbox alone, the
+        output torque a measured disturbance; :func:`vehicle_output_inertia` lumps the car
+        with the output, and ``tau_out`` is then the road load at the output.  With the gearbox
+        alone an element whose reaction goes to the output (a brake, say) moves the light
+        output member rather than the input: its column of ``w_in`` can even have the sign
+        opposite to the car's, in which the output is held by the vehicle.
     """
     from gearbox_models.actuator import DEFAULT_ACTUATOR
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
     params = DEFAULT_POWERTRAIN if params is None else params
     shift = _default_shift(params) if shift is None else shift
+    from .errors import check_finite
+
+    J_out = check_finite("output_inertia [kg m^2] (0: the gearbox alone; vehicle_output_inertia(params): the car)",
+                         output_inertia, non_negative=True)
     if actuator is None:
         return _speed_phase_model(params, float(dt), bool(mimo), params.gearbox.pack(shift.oncoming),
-                                  DEFAULT_ACTUATOR, shift)
-    return _speed_phase_model(params, float(dt), bool(mimo), actuator.clutch, actuator.parameters, shift)
+                                  DEFAULT_ACTUATOR, shift, J_out)
+    return _speed_phase_model(params, float(dt), bool(mimo), actuator.clutch, actuator.parameters, shift, J_out)
 
 
 @lru_cache(maxsize=32)
-def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters, shift: SpeedPhaseShift):
+def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters, shift: SpeedPhaseShift,
+                       output_inertia: float = 0.0):
     """:func:`speed_phase_model`, cached on what it depends on: the powertrain, ``dt``, ``mimo`` and the
     actuator's pack and parameters (a fresh actuator object per call used to miss the cache every time)."""
     from gearbox_models.actuator import HydraulicActuator
@@ -230,7 +256,7 @@ def _speed_phase_model(params, dt: float, mimo: bool, clutch, parameters, shift:
     actuator = HydraulicActuator(clutch=clutch, parameters=parameters)
     on, md = f"tau_{shift.mv}", model_disturbances(shift)
     base = LinearPredictionModel.from_mode_functions(
-        _gearbox_functions(params, shift.staying), dt, mv=[on], md=list(md), outputs=list(OUTPUT_NAMES),
+        _gearbox_functions(params, shift.staying, output_inertia), dt, mv=[on], md=list(md), outputs=list(OUTPUT_NAMES),
         actuators={on: actuator}, disturbance="auto")
     B_on = -base.B if shift.sign < 0 else base.B  # a capacity on a negative slip is a negative torque
     B_md = np.hstack([base.B_md, B_on])

@@ -13,8 +13,8 @@ id                  label                 controller
 ``pid``             PID                   :class:`~shift_control.pid_shift.PIDShiftController`,
                                           feedforward plus PID in the speed phase, every type
 ``mpc``             MPC                   :class:`~shift_control.closed_loop.ShiftController`
-                                          with the SISO :class:`~shift_control.speed_laws.MPCSpeedLaw`,
-                                          power-on upshifts only (see below)
+                                          with the SISO :class:`~shift_control.speed_laws.MPCSpeedLaw`
+                                          (the acting clutch alone), every shift type (see below)
 ``mimo_mpc``        MIMO MPC              the same with the MIMO law (acting clutch and engine),
                                           every shift type; in a power-on upshift along the
                                           planned output-torque path
@@ -25,9 +25,12 @@ id                  label                 controller
 
 The MPCs' speed-phase MV is the plan's acting element (the oncoming clutch in a TSS shift, the
 offgoing one in an STS shift; its capacity limit bounds the MV), and the engine may be raised up
-to its full-load torque (a power-off downshift's blip).  ``mpc`` stays on power-on upshifts: the
-SISO law has no engine to blip with, and on the 7-speed with its POUS tuning the 2->1 PFDS does
-not complete and the 2->1 PODS flares above the new gear's speed (measured 2026-12-17).
+to its full-load torque (a power-off downshift's blip).  ``mpc`` has the acting element as its only
+MV: in a power-off downshift the engine blip is a planned feedforward (the same one the MIMO law's
+engine starts from, :meth:`~shift_control.speed_laws.MPCSpeedLaw._engine_ff`), and outside a power-on
+upshift it predicts with the car lumped on the output
+(:func:`~shift_control.prediction.vehicle_output_inertia`): with the gearbox alone the clutch moved the
+light output member, and its effect on the input speed had the wrong sign in the 2->1 PFDS and the PFUS.
 
 What an id takes: the settings of its groups (:data:`SETTING_GROUPS`; :func:`setting_types`
 lists them with their types).  What it supports: the shift types of its
@@ -121,8 +124,8 @@ class ControllerSpec:
 CONTROLLERS: dict[str, ControllerSpec] = {c.id: c for c in (
     ControllerSpec("ramp", "ramp", "open-loop ramps, the thesis' baseline", ("ramp",), _ALL, tuned=False),
     ControllerSpec("pid", "PID", "feedforward plus PID on the slip in the speed phase", ("gains", "shift"), _ALL),
-    ControllerSpec("mpc", "MPC", "SISO MPC on the oncoming clutch in the speed phase", ("mpc", "gains", "shift"),
-                   _POUS),
+    ControllerSpec("mpc", "MPC", "SISO MPC on the acting clutch in the speed phase (a PFDS's blip planned)",
+                   ("mpc", "gains", "shift"), _ALL),
     ControllerSpec("mimo_mpc", "MIMO MPC", "MPC on the acting clutch and the engine (along a planned output torque "
                    "in a power-on upshift)", ("mpc", "gains", "shift", "trajectory"), _ALL),
     ControllerSpec("pid_trajectory", "PID (trajectory)", "the MIMO MPC's plan with PID feedback on the engine",
@@ -428,6 +431,10 @@ class ShiftContext:
         supervisor starts each shift when the schedule asks); None keeps it.
     solver
         QP backend of the MPCs (:class:`~shift_control.speed_laws.MPCSpeedLaw`).
+    lockup_open
+        The converter's lock-up clutch is open over the shift (a drive's): the engine reaches the
+        input only through the converter, so ``mimo_mpc`` plans no kick-down path
+        (:mod:`shift_control.kickdown` cuts the engine to shape the input's motion).
     """
 
     plan: Any
@@ -442,6 +449,7 @@ class ShiftContext:
     input_inertia: float | None = None
     t_start: float | None = None
     solver: str = "auto"
+    lockup_open: bool = False
 
     @property
     def shift(self) -> str:
@@ -557,30 +565,43 @@ def _shared(ctx: ShiftContext, law_of, settings, trajectory=None):
     cap_on = ctx.capacity_limit.get(pre + ctx.plan.acting, math.inf)
     planned = trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.POUS
     path = _path(ctx, settings, trajectory) if planned else None
+    if trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.PODS \
+            and not ctx.lockup_open:
+        from .kickdown import kickdown_path  # a kick-down's planned path (release, flare, handover)
+
+        path = kickdown_path(ctx.plan, settings, trajectory, params=ctx.params, dt=ctx.dt)
     law = law_of(cap_on, path)
+    phases = {"phases": path.phase_settings()} if hasattr(path, "phase_settings") else {}  # its reinstatement time
     return ShiftController(ctx.plan, law, dt=ctx.dt, settings=settings, element_prefix=pre, inputs=dict(ctx.inputs),
                            capacity_limit=dict(ctx.capacity_limit), held=dict(ctx.held), signals=_signals(ctx),
-                           trajectory=path)
+                           trajectory=path, **phases)
 
 
-def _mpc_law(ctx: ShiftContext, mimo: bool, tuning, gains, settings):
+def _mpc_law(ctx: ShiftContext, mimo: bool, tuning, gains, settings, landing_exponent=None):
     from .speed_laws import MPCSpeedLaw
 
     def law(cap_on, path):
         e_max = None if ctx.max_engine_torque is None else max(float(ctx.max_engine_torque), ctx.plan.input_torque)
         return MPCSpeedLaw(ctx.plan, settings.speed_time, tuning, mimo=mimo, dt=ctx.dt, capacity=cap_on,
                            settings=settings, gains=gains, params=ctx.params, solver=ctx.solver, trajectory=path,
-                           max_engine_torque=e_max)
+                           max_engine_torque=e_max, landing_exponent=landing_exponent)
 
     return law
 
 
 def _mpc(ctx: ShiftContext, *, tuning, gains, settings):
-    return _shared(ctx, _mpc_law(ctx, False, tuning, gains, settings), settings)
+    # a PFDS lands on the synchronisation band with the tuning's landing exponent (0: the quintic)
+    pfds = ctx.plan.shift_type is ShiftType.PFDS and tuning.landing_exponent > 0
+    return _shared(ctx, _mpc_law(ctx, False, tuning, gains, settings, tuning.landing_exponent if pfds else None),
+                   settings)
 
 
 def _mimo_mpc(ctx: ShiftContext, *, tuning, gains, settings, trajectory):
-    return _shared(ctx, _mpc_law(ctx, True, tuning, gains, settings), settings, trajectory)
+    # a PFDS lands on the synchronisation band with the front-loaded profile of the tuning's exponent
+    # (shift_control.landing); trajectory=False keeps the quintic
+    planned = trajectory is not None and trajectory is not False
+    landing = trajectory.exponent if planned and ctx.plan.shift_type is ShiftType.PFDS else None
+    return _shared(ctx, _mpc_law(ctx, True, tuning, gains, settings, landing), settings, trajectory)
 
 
 def _pid_trajectory(ctx: ShiftContext, *, gains, settings, trajectory):

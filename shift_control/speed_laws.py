@@ -21,9 +21,11 @@ from shift_control.pid_shift import PIDShiftSettings, SpeedPhasePID
 
 from .errors import ShiftControlError
 from .errors import check_finite as _check
+from .kickdown import KickDownPath
+from .landing import band_landing
 from .mpc_tuning import MPCTuning
-from .prediction import SpeedPhaseShift, speed_phase_model
-from .strategy import ShiftPlan
+from .prediction import SpeedPhaseShift, speed_phase_model, vehicle_output_inertia
+from .strategy import PhaseSettings, ShiftPlan
 from .trajectory import OutputTorquePath
 from .tunings import MIMO_MPC_TUNING, MPC_TUNING, PID_GAINS, SHIFT_SETTINGS
 
@@ -47,6 +49,26 @@ def step_time_stats(times_s: Sequence[float]) -> tuple[float, float]:
     if a.size == 0:
         return math.nan, math.nan
     return float(np.median(a) * 1e6), float(np.percentile(a, 99) * 1e6)
+
+
+LANDING_HORIZON = 0.1
+"""How far ahead [s] a power-on upshift's measured slip, at its present rate, must reach zero once the reference
+has crossed it; if it does not, the landing is overdue and :class:`MPCSpeedLaw` re-plans its output-speed estimate
+(:meth:`MPCSpeedLaw._pous_output`).  Longer than the clutch actuator's dead time plus lag (20-50 ms), so that a
+landing about to happen is left alone: 0.05 s re-planned one seven-speed landing that was on its way
+(the 5 -> 6, its tuning's cost +2.4 %), 0.1 s none of the seven-speed's."""
+
+
+def _alpha_beta(w: float, a: float, measured: float, alpha: float, dt: float) -> tuple[float, float]:
+    """One step of a critically damped alpha-beta filter: ``(speed, acceleration)`` [rad/s, rad/s^2].
+
+    :math:`\\hat\\omega^- = \\hat\\omega + h\\hat a`, :math:`r = \\omega - \\hat\\omega^-`,
+    :math:`\\hat\\omega = \\hat\\omega^- + \\alpha r`, :math:`\\hat a \\mathrel{+}= \\beta r/h`,
+    :math:`\\beta = \\alpha^2/(2 - \\alpha)`.
+    """
+    predicted = w + dt * a
+    r = measured - predicted
+    return predicted + alpha * r, a + alpha * alpha / (2.0 - alpha) * r / dt
 
 
 
@@ -386,6 +408,17 @@ class MPCSpeedLaw:
     max_engine_torque
         Highest engine torque the speed phase of a PFDS/PFUS may ask for (full load) [N m]; default the
         input torque (no blip).
+    landing_exponent
+        PFDS only: land on the phase's synchronisation band at ``duration`` with the front-loaded
+        profile of this exponent (:func:`~shift_control.landing.band_landing`); None: the quintic
+        to :math:`-s_l`, which enters the band at about 0.82 of ``duration``.
+    slip_band
+        The phase machine's synchronisation band [rad/s] the landing aims at (default
+        :attr:`~shift_control.strategy.PhaseSettings.slip_band`).
+    speed_phase_duration
+        (Attribute, after :meth:`start`.) The speed-phase duration the law plans [s] when the landing
+        stretches the profile past it (the feasible duration); None when the profile's own duration
+        is the plan's.
 
     Raises
     ------
@@ -398,9 +431,12 @@ class MPCSpeedLaw:
                  dt: float = 0.01, capacity: float = 740.0, settings: PIDShiftSettings = SHIFT_SETTINGS,
                  gains: PIDGains = PID_GAINS, params=None, actuator=None, solver: str = "auto",
                  fallback_solver: str | None = "numpy", trajectory: OutputTorquePath | None = None,
-                 max_engine_torque: float | None = None):
+                 max_engine_torque: float | None = None, landing_exponent: float | None = None,
+                 slip_band: float | None = None):
         if not isinstance(plan, ShiftPlan):
             raise ShiftControlError(f"plan must be a ShiftPlan, found {type(plan).__name__}")
+        self.kickdown = trajectory if mimo and isinstance(trajectory, KickDownPath) else None  # shift_control.kickdown
+        trajectory = None if self.kickdown is not None else trajectory
         if trajectory is not None and not (mimo and isinstance(trajectory, OutputTorquePath)):
             raise ShiftControlError("a trajectory (OutputTorquePath) needs the MIMO MPC (mimo=True): the engine "
                                     f"torque is what follows it; found mimo={mimo}, {type(trajectory).__name__}")
@@ -414,6 +450,13 @@ class MPCSpeedLaw:
         if self.e_max < plan.input_torque:
             raise ShiftControlError(f"max_engine_torque {self.e_max} N m is below the input torque "
                                     f"{plan.input_torque} N m of the {self.kind} {plan.from_gear}->{plan.to_gear}")
+        if landing_exponent is not None and self.kind != "PFDS":
+            raise ShiftControlError(f"landing_exponent is for power-off downshifts (PFDS); the {self.kind} "
+                                    f"{plan.from_gear}->{plan.to_gear} runs with landing_exponent=None")
+        self.landing_exponent = landing_exponent
+        self.slip_band = PhaseSettings().slip_band if slip_band is None else _check("slip_band", slip_band,
+                                                                                     positive=True)
+        self.speed_phase_duration: float | None = None
         if tuning is None:
             tuning = MIMO_MPC_TUNING if mimo else MPC_TUNING
         if not isinstance(tuning, MPCTuning):
@@ -425,13 +468,18 @@ class MPCSpeedLaw:
         self.capacity = _check("capacity", capacity, positive=True)
         self.pid = _speed_pid(plan, gains, self.dt, _check("duration", duration, positive=True), self.capacity,
                               settings)
+        from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
+
         if actuator is None:
             from gearbox_models.actuator import HydraulicActuator
-            from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 
             actuator = HydraulicActuator(clutch=(params or DEFAULT_POWERTRAIN).gearbox.pack(plan.acting))
         self.shift = SpeedPhaseShift.of(plan)
-        self.model = speed_phase_model(params, self.dt, self.mimo, actuator, self.shift)
+        # the SISO law outside a POUS predicts with the car lumped on the output (its only MV, the acting
+        # element, then moves the input with the car's sign; prediction.speed_phase_model's output_inertia)
+        self.J_vehicle = 0.0 if self.mimo or self.kind == "POUS" else vehicle_output_inertia(
+            params or DEFAULT_POWERTRAIN)
+        self.model = speed_phase_model(params, self.dt, self.mimo, actuator, self.shift, self.J_vehicle)
         self.mpc = LinearMPC(self.model, tuning.settings(self.mimo, self.model.mv_names[0]), solver=solver,
                              fallback_solver=fallback_solver)
         obs = DisturbanceObserver(self.model, process_noise=tuning.process_noise,
@@ -470,6 +518,9 @@ class MPCSpeedLaw:
         self._w_out = 0.0
         self._a_hat = self.a_out
         self._ff_bias = 0.0
+        self._tracked = (0.0, 0.0)  # POUS: the alpha-beta estimate of (output speed, acceleration) in parallel
+        self._slip_prev, self._crossed = 0.0, False
+        self.landing_replanned: float | None = None
         self.step_times: list[float] = []
         self.law_times: list[float] = []
 
@@ -545,6 +596,8 @@ class MPCSpeedLaw:
 
     def _engine_ff(self, t: np.ndarray, input_torque: float) -> np.ndarray:
         """The feedforward engine torque at ``t`` [N m] (see :meth:`_type_feedforward`)."""
+        if self.kickdown is not None:
+            return self.kickdown.speed_engine(t)
         if self.kind != "PFDS" or self.eta <= 0:
             return np.full(np.shape(t), float(input_torque))
         rate = np.abs(self.pid.profile.derivative(t))
@@ -554,11 +607,22 @@ class MPCSpeedLaw:
     def start(self, t: float, signals: ShiftSignals) -> float:
         """Start the profile (shared with the shadow PID), the feedforward's actuator state and the observer."""
         duration = self.pid.start(t, signals.slip, signals.input_torque, signals.input_speed)
+        self.speed_phase_duration = None
         if self.trajectory is not None:
             duration = self._start_trajectory(t, signals, duration)
+        elif self.kickdown is not None:  # the release first, then (from step, at break-loose) the flare
+            duration = self.kickdown.start_speed_phase(t, signals.slip, self.pid)
+            self.speed_phase_duration = self.kickdown.planned_duration  # from the phase's start, release included
+        elif self.landing_exponent is not None and self.pid.profile.w_start > self.slip_band:
+            # PFDS: enter the band at the feasible duration, slowly (shift_control.landing); a slip already in
+            # the band ends the phase at once
+            self.pid.profile = band_landing(self.pid.profile, self.slip_band, duration, self.landing_exponent)
+            self.speed_phase_duration, duration = duration, self.pid.profile.duration
         self._sign = 1.0 if signals.slip >= 0 else -1.0
         self._w_out = self._output_speed(signals.input_speed, signals.slip)
         self._a_hat = self.a_out if self.kind == "POUS" else 0.0
+        self._tracked, self._slip_prev, self._crossed = (self._w_out, self._a_hat), self._sign * signals.slip, False
+        self.landing_replanned = None
         x = self._Cinv @ np.array([signals.input_speed, signals.output_speed])
         # the capacity now is the feedforward's (the correction starts from rest); the
         # requests still in the actuator's dead time are the last ones sent
@@ -588,6 +652,39 @@ class MPCSpeedLaw:
     def _trajectory_feedforward(self, tu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return trajectory_feedforward(self.trajectory, self.pid, tu, self.dt, self.preview, self.capacity)
 
+    def _pous_output(self, t: float, signals: ShiftSignals) -> None:
+        """POUS: the output speed of the reference, predicted with the plan's acceleration until a landing is overdue.
+
+        The estimate is low-pass filtered, predicted with the plan's output acceleration
+        :math:`a_0` (the old gear's, at the driver's torque).  In the speed phase the car
+        accelerates at :math:`a \\ne a_0` (the output torque is on its way to the new gear's level),
+        and the estimate is off by :math:`e = (1-\\alpha)/\\alpha\\; h\\,(a_0 - a)`, which
+        reaches the slip reference as :math:`i_{new} g_{on} e` (the ZF 8HP's 3 -> 4 at 250 N m:
+        :math:`a_0` 22.5, :math:`a` 20.6 rad/s^2, :math:`e` 0.18 rad/s, 0.75 rad/s of slip,
+        more than the 0.5 rad/s landing slip): the law then holds the slip above zero, and the
+        oncoming clutch never locks.  So an alpha-beta estimate (:func:`_alpha_beta`, which also
+        tracks the acceleration) runs beside it, and when the reference has crossed zero slip while
+        the measured slip, at its present rate, does not reach zero within
+        :data:`LANDING_HORIZON`, the landing is overdue: from then on the reference is the tracked
+        estimate's (:attr:`landing_replanned` is the time; it is in :meth:`stats`).
+        """
+        measured = self._output_speed(signals.input_speed, signals.slip)
+        predicted = self._w_out + self.dt * self.a_out
+        self._w_out = predicted + self._beta * (measured - predicted)
+        self._tracked = _alpha_beta(*self._tracked, measured, self._beta, self.dt)
+        if self.landing_replanned is None and self._landing_overdue(t, self._sign * float(signals.slip)):
+            self.landing_replanned = float(t)
+        if self.landing_replanned is not None:
+            self._w_out, self._a_hat = self._tracked
+
+    def _landing_overdue(self, t: float, slip: float) -> bool:
+        """Whether the reference has crossed zero slip and the measured ``slip`` [rad/s] (signed as at the phase's
+        start), at its rate since the last sample, does not reach zero within :data:`LANDING_HORIZON`."""
+        self._crossed = self._crossed or float(self.pid.profile.value(t)) <= 0.0
+        ahead = slip + (slip - self._slip_prev) / self.dt * LANDING_HORIZON
+        self._slip_prev = slip
+        return self._crossed and slip > 0.0 and ahead > 0.0
+
     def _fallback(self, y, reference, u_prev) -> np.ndarray:
         """The shadow PID's request as a correction of the feedforward."""
         on, engine = self._pid_request
@@ -597,13 +694,16 @@ class MPCSpeedLaw:
     def step(self, t: float, signals: ShiftSignals) -> SpeedRequest:
         """One sample (see the class docstring)."""
         t0 = time.perf_counter()
+        if self.kickdown is not None and self.kickdown.releasing(t, signals.slip):
+            return SpeedRequest(*self.kickdown.release_request(t, signals.offgoing_torque))
+        if self.kickdown is not None and self.kickdown.flare is None:
+            self.start(t, signals)
         T_in = signals.input_torque
         drag = signals.oncoming_capacity if self.sts else 0.0
         pid_out = self.pid.step(t, signals.slip, T_in, signals.input_speed, drag)
         self._pid_request = (pid_out.capacity, T_in - pid_out.cut)
         if self.kind == "POUS":
-            predicted = self._w_out + self.dt * self.a_out
-            self._w_out = predicted + self._beta * (self._output_speed(signals.input_speed, signals.slip) - predicted)
+            self._pous_output(t, signals)
         else:
             self._track_output(signals)
         p = self.pid.profile
@@ -632,7 +732,10 @@ class MPCSpeedLaw:
         for i in range(T_ff.size):
             T_ff[i] = T
             T = a * T + b * pipe[i]
-        D[:, 0], D[:, 1], D[:, 2] = signals.disturbance_torque, engine_ff, signals.output_torque
+        # with the car lumped on the output (J_vehicle > 0) the output MD is the road load, the shaft torque less
+        # the car's inertia torque J_v a_out
+        D[:, 0], D[:, 1] = signals.disturbance_torque, engine_ff
+        D[:, 2] = signals.output_torque - self.J_vehicle * self._a_hat
         self._u_ff, self._e_ff = float(u_ff[0]), float(engine_ff[0])
         if self.mimo:
             if self.kind != "POUS":
@@ -683,4 +786,5 @@ class MPCSpeedLaw:
         lmed, lp99 = step_time_stats(self.law_times)
         return {"step_time_median_us": med, "step_time_p99_us": p99, "law_time_median_us": lmed,
                 "law_time_p99_us": lp99, "solver_failures": self.solver_failures,
-                "primary_solver_failures": self.mpc.primary_failures, "speed_phase_samples": len(self.step_times)}
+                "primary_solver_failures": self.mpc.primary_failures, "speed_phase_samples": len(self.step_times),
+                "landing_replans": int(self.landing_replanned is not None)}

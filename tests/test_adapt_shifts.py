@@ -72,7 +72,7 @@ def test_the_pedal_gives_the_type_as_compare_does():
     (["--shift", "5-4", "--pedal", "0", "--torque", "100"], ("--pedal", "--torque")),
     (["--shift", "5-4", "--pedal", "1.5"], ("--pedal", "0..1")),
     (["--shift", "5-4", "--type", "XYZ"], ("--type", "POUS, PODS, PFUS, PFDS")),
-    (["--shift", "5-4", "--pedal", "0", "-c", "mpc"], ("mpc", "PFDS", "mimo_mpc")),
+    (["--shift", "5-4", "--pedal", "0", "-c", "pid_trajectory"], ("pid_trajectory", "mimo_mpc, mpc and pid")),
 ])
 def test_bad_shift_or_type_is_one_line(args, words, capsys):
     assert main(["adapt", *args, "--shifts", "1"]) == 2

@@ -17,7 +17,7 @@ def test_the_json_lists_every_id_with_its_types_and_its_tunings(capsys):
     assert [c["id"] for c in doc] == list(CONTROLLERS)
     by_id = {c["id"]: c for c in doc}
     assert by_id["pid"]["shift_types"] == ["PFDS", "PFUS", "PODS", "POUS"]
-    assert by_id["mpc"]["shift_types"] == ["POUS"]
+    assert by_id["mpc"]["shift_types"] == ["PFDS", "PFUS", "PODS", "POUS"]
     listed = {t["file"] for c in doc for t in c["tunings"]}
     assert listed == {t.path.name for t in all_tunings().values()}  # every shipped tuning under its id
     for c in doc:

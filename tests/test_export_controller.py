@@ -127,7 +127,7 @@ def test_cli_exports_the_tuned_shift_controller(capsys, tmp_path, name):
 
 @pytest.mark.parametrize(("args", "message"), [(["-c", "pid"], r"the controllers with an MPC are mpc, mimo_mpc"),
                                                (["--shift", "34"], r"expected FROM-TO"),
-                                               (["--shift", "4-3", "-c", "mpc"], r"mpc does not run the 4->3 ")])
+                                               (["--shift", "4-9", "-c", "mpc"], r"unknown gear '9'")])
 def test_cli_controller_bad_input(capsys, tmp_path, args, message):
     from tests.cli_helpers import run_main
 

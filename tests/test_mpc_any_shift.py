@@ -58,6 +58,6 @@ def test_an_unsupported_controller_and_shift_type_is_still_one_line():
 
     scenario = ShiftScenario.coasting("3", "2", 1500.0)
     with pytest.raises(UnsupportedShiftError) as e:
-        make_controller("mpc", scenario, 0.0)
-    assert str(e.value) == ("mpc does not run the 3->2 PFDS (power-off downshift); it runs POUS (power-on upshifts); "
-                            "for PFDS use ramp or pid or mimo_mpc")
+        make_controller("pid_trajectory", scenario, 0.0)
+    assert str(e.value) == ("pid_trajectory does not run the 3->2 PFDS (power-off downshift); it runs POUS (power-on "
+                            "upshifts); for PFDS use ramp or pid or mpc or mimo_mpc")

@@ -46,8 +46,10 @@ def test_every_supported_type_of_a_tuned_id_has_a_default_tuning():
 
 def test_the_default_tuning_of_a_shift_and_of_a_type():
     assert default_tuning("pid", "POUS", shift=("3", "4")).key == "pid-3-4"  # the head to head's PID
-    assert default_tuning("pid", "POUS", shift=("3", "4"), gearbox="zf-8hp70").key == "pid"
-    assert default_tuning("pid", "POUS", shift=("1", "2"), gearbox="zf-8hp70").key == "pid"
+    # the 8HP's pairs have their own (bondshift.results.GEARBOX_PAIR_TUNINGS); a gearbox without any, the type's
+    assert default_tuning("pid", "POUS", shift=("3", "4"), gearbox="zf-8hp70").key == "pid-8hp-pous-3-4"
+    assert default_tuning("mimo_mpc", "POUS", shift=("1", "2"), gearbox="zf-8hp70").key == "mimo_mpc-8hp-pous-1-2"
+    assert default_tuning("pid", "POUS", shift=("1", "2"), gearbox="simpson-3").key == "pid"
     assert default_tuning("pid", "POUS", shift=("3", "2")).key == "pid"  # no tuning of that pair in a POUS table
     # a gear pair with a tuning of its own (bondshift.results.PAIR_TUNINGS), the same for both controllers
     for cid in ("pid", "mimo_mpc"):
@@ -57,16 +59,17 @@ def test_the_default_tuning_of_a_shift_and_of_a_type():
     assert default_tuning("pid", "PFDS").key == "pid-pfds" and default_tuning("mimo_mpc", "POUS").key == "mimo_mpc"
     assert [default_tuning("mimo_mpc", t).key for t in ("PODS", "PFUS", "PFDS")] == [
         "mimo_mpc-pods", "mimo_mpc-pfus", "mimo_mpc-pfds"]
+    assert [default_tuning("mpc", t).key for t in ShiftType] == ["mpc", "mpc-pods", "mpc-pfus", "mpc-pfds"]
 
 
-@pytest.mark.parametrize("cid", ["mpc", "pid_trajectory"])
+@pytest.mark.parametrize("cid", ["pid_trajectory"])
 def test_an_unsupported_shift_is_one_line_naming_the_shift_and_what_the_id_runs(cid):
     with pytest.raises(UnsupportedShiftError) as e:
         check_supported(cid, ShiftType.PFDS, "3->2")
     assert str(e.value) == (f"{cid} does not run the 3->2 PFDS (power-off downshift); it runs POUS (power-on "
-                            "upshifts); for PFDS use ramp or pid or mimo_mpc")
+                            "upshifts); for PFDS use ramp or pid or mpc or mimo_mpc")
     assert check_supported("pid", "PFDS").id == "pid" and check_supported("ramp", "PODS").id == "ramp"
-    assert all(check_supported("mimo_mpc", t).id == "mimo_mpc" for t in ShiftType)
+    assert all(check_supported(c, t).id == c for t in ShiftType for c in ("mpc", "mimo_mpc"))
 
 
 def test_settings_are_checked_by_name_type_and_range():
@@ -99,5 +102,5 @@ def test_one_id_is_one_controller_on_every_shift_type():
     assert made[ShiftType.POUS].speed.gains == PID_GAINS and made[ShiftType.PODS].speed.gains == objects(
         "pid", all_tunings()["pid-pods-4-3"].values)["gains"] != DEFAULT_GAINS  # the 4->3 PODS's own tuning
     _, pedal = initial_state(build_plant(pods.friction, pods.params), pods)
-    with pytest.raises(UnsupportedShiftError, match=r"^mpc does not run the 4->3 PODS"):
-        make_controller("mpc", pods, pedal)
+    with pytest.raises(UnsupportedShiftError, match=r"^pid_trajectory does not run the 4->3 PODS"):
+        make_controller("pid_trajectory", pods, pedal)

@@ -30,8 +30,8 @@ def test_a_tuning_reproduces_its_stored_cost(key):
     t0 = time.perf_counter()
     costs = []
     for sc in t.scenarios:
-        costs.append(tuning_cost(t.controller, tuning_scenario(sc), t.durations, scales=CostScales(**t.scales),
-                                 tuning_name=t.name))
+        costs.append(tuning_cost(t.controller, tuning_scenario(sc, t.gearbox), t.durations,
+                                 scales=CostScales(**t.scales), tuning_name=t.name))
     cost = sum(costs) / len(costs)
     assert cost == pytest.approx(t.cost, rel=REL_TOLERANCE), f"{t.path.name}: stored {t.cost}, reproduced {cost:.6f}"
     assert time.perf_counter() - t0 < 60.0
