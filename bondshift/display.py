@@ -42,10 +42,17 @@ def show(fig: Figure) -> None:
 
 
 def show_math(tex: str) -> None:
-    """Render LaTeX under Jupyter (IPython's ``Math``); a plain run (the tests, the docs' runner) prints it."""
+    """Render LaTeX under Jupyter (IPython's ``Math``); a plain run (the tests, the docs' runner) prints it.
+
+    The documentation's runner installs a stand-in ``IPython.display`` with ``display`` only (it
+    keeps the printed text as the cell's output), so a missing ``Math`` prints too.
+    """
     if _ipython() is None:
         print(tex)
         return
-    from IPython.display import Math, display
-
+    try:
+        from IPython.display import Math, display
+    except ImportError:
+        print(tex)
+        return
     display(Math(tex))
