@@ -226,6 +226,8 @@ class OutputTorquePath:
         self.t_speed: float | None = None
         self.t_land: float | None = None
         self.D_speed = self.D_h
+        self._threshold: float | None = None  # the phase machine's end of the torque phase [N m]
+        self._offgoing_last: float | None = None  # the last torque-phase sample's |offgoing torque| [N m]
 
     def output_acceleration(self, output_torque):
         """Output-shaft acceleration expected at ``output_torque`` [rad/s^2]: the plan's, scaled with the torque.
@@ -238,19 +240,29 @@ class OutputTorquePath:
         return self.a_out * np.asarray(output_torque, dtype=float) / self.P0
 
     # --- torque phase -----------------------------------------------------------------------
-    def start_torque_phase(self, t: float, dt: float = 0.01) -> None:
-        """The torque phase begins at ``t`` [s]; requests are held for ``dt`` [s]."""
+    def start_torque_phase(self, t: float, dt: float = 0.01, end_threshold: float | None = None) -> None:
+        """The torque phase begins at ``t`` [s]; requests are held for ``dt`` [s].
+
+        ``end_threshold`` [N m]: the offgoing torque below which the phase machine ends the
+        phase (:attr:`~shift_control.strategy.PhaseMachine.torque_threshold`), for
+        :meth:`speed_phase_origin`; None: the speed phase starts when the phase machine says.
+        """
         self.t_torque = float(t)
         self._dt = _positive("dt", dt)
         self._last_capacity = None
+        self._threshold = None if end_threshold is None else _positive("end_threshold", end_threshold)
+        self._offgoing_last = None
 
     def torque_phase_output(self, t: float) -> float:
         """Planned gearbox output torque over the handover [N m]: from the old gear's level to :math:`i_{new}D_h`."""
         r = min(1.0, max(0.0, (t - self.t_torque) / self.settings.handover_time))
         return self.P_old + r * (self.i_new * self.D_h - self.P_old)
 
-    def torque_phase(self, t: float, on_start: float, oncoming_capacity: float, fill: float):
+    def torque_phase(self, t: float, on_start: float, oncoming_capacity: float, fill: float,
+                     offgoing_torque: float | None = None):
         """Requests ``(oncoming, offgoing, cut)`` [N m] in the torque phase at ``t``.
+
+        ``offgoing_torque`` [N m], the measured one, is kept for :meth:`speed_phase_origin`.
 
         The oncoming clutch ramps from its request at the phase's start to
         :math:`|k_{on}| D_h` in ``handover_time``; the engine is set from the *measured*
@@ -258,6 +270,8 @@ class OutputTorquePath:
         (module docstring); the offgoing clutch is asked for ``hold_margin`` times what it
         must carry beside the oncoming clutch.  The cut is negative when the engine is raised.
         """
+        if offgoing_torque is not None:
+            self._offgoing_last = abs(float(offgoing_torque))
         r = min(1.0, max(0.0, (t - self.t_torque) / self.settings.handover_time))
         on = on_start + r * (max(self.on_h, fill) - on_start)
         # the engine torque is held over the coming sample while the oncoming capacity goes on
@@ -284,6 +298,73 @@ class OutputTorquePath:
         return min(max(engine, (1.0 - self.cmax) * self.T_in), self.T_max)
 
     # --- speed phase ------------------------------------------------------------------------
+    def handover_drive(self, oncoming_capacity: float, offgoing_torque: float) -> float:
+        """The drive level [N m] the gearbox carries when the torque phase ends, the offgoing clutch's share included.
+
+        The torque phase ends on a threshold of the offgoing torque, i.e. in whichever sample it
+        falls below it; the offgoing clutch may still carry a few newton metres then.  With both
+        clutches holding (rigid gearbox, static torque factors of the plan)
+
+        .. math::
+
+            T_{out} = i_{new}\\,T_1/|k_{on}| + i_{old}\\,T_{off}/|k_{off}|, \\qquad
+            D_0 = T_{out}/i_{new} = T_1/|k_{on}| + \\rho\\,T_{off}/|k_{off}|,
+
+        (:math:`\\rho = i_{old}/i_{new}`, :math:`T_{off}` signed as the planned offgoing torque).
+        Starting the speed phase's path there asks the oncoming clutch to take the offgoing
+        clutch's remaining share over, and makes the start continuous in that share: a sample
+        earlier the capacity is lower by about what the offgoing share is higher, and
+        :math:`D_0` (the output torque being delivered) is the same.  Starting it at
+        :math:`T_1/|k_{on}|` alone would drop the output by :math:`i_{old} T_{off}/|k_{off}|`
+        at the handover, by an amount set by the sample the threshold falls in.
+
+        Parameters
+        ----------
+        oncoming_capacity
+            Measured capacity of the oncoming clutch :math:`T_1` [N m].
+        offgoing_torque
+            Measured torque of the offgoing clutch [N m].
+        """
+        sign = math.copysign(1.0, self.plan.offgoing_torque) if self.plan.offgoing_torque else 1.0
+        return max(0.0, float(oncoming_capacity)) / self.k_on + self.i_old / self.i_new * sign * float(
+            offgoing_torque) / self.k_off
+
+    def speed_phase_origin(self, t: float, offgoing_torque: float) -> float:
+        """Time origin [s] of the speed phase's slip profile and drive path when the phase machine starts it at ``t``.
+
+        The phase machine ends the torque phase in the first sample whose offgoing torque is
+        below the threshold :math:`T_{th}`, so the start moves by a whole sample :math:`h` when
+        a small change of the plant moves the crossing over a sample instant.  The crossing
+        itself moves continuously: interpolated between the last torque-phase sample
+        (:math:`|T_{off}| = T_{-1} \\ge T_{th}`, at :math:`t - h`) and this one
+        (:math:`T_0 < T_{th}`),
+
+        .. math::
+
+            t_c = t - h\\,\\frac{T_{th} - T_0}{T_{-1} - T_0} \\in (t - h,\\ t],
+            \\qquad t_0 = t_c + h \\in (t,\\ t + h],
+
+        and the profile and path start one sample after it, i.e. never before ``t``: until
+        :math:`t_0` the slip reference holds and the engine stays at the handover level, so the
+        engine cut comes in continuously with the plant instead of as a step in the sample the
+        threshold happens to fall in.  ``t`` itself when no threshold was given, when the last
+        torque-phase offgoing torque is unknown, or when the phase ended on its timeout
+        (:math:`T_0 \\ge T_{th}`).
+
+        Parameters
+        ----------
+        t
+            Time the phase machine started the speed phase [s].
+        offgoing_torque
+            Measured offgoing torque at ``t`` [N m].
+        """
+        threshold, last = self._threshold, self._offgoing_last
+        now = abs(float(offgoing_torque))
+        if threshold is None or last is None or not now < threshold or last <= now:
+            return float(t)
+        crossed = t - self._dt * min(1.0, max(0.0, (threshold - now) / (last - now)))
+        return crossed + self._dt
+
     def start_speed_phase(self, t: float, drive: float, duration: float, landing: float) -> None:
         """The speed phase begins at ``t`` [s] at the drive level ``drive`` [N m].
 
