@@ -253,7 +253,7 @@ class ShiftController:
             self._phase = phase
             self._entry = (t, self._req[0], self._req[2])
             if phase is Phase.TORQUE and self.trajectory is not None:
-                self.trajectory.start_torque_phase(t, self.dt)
+                self.trajectory.start_torque_phase(t, self.dt, self.machine.torque_threshold)
             if phase is Phase.TORQUE and self.kickdown is not None:
                 self.kickdown.start_torque_phase(t, self.dt, sig.acting_capacity, sig.oncoming_capacity)
             if phase is Phase.SPEED:
@@ -274,7 +274,7 @@ class ShiftController:
         if phase is Phase.TORQUE and self.kickdown is not None:
             return self.kickdown.torque_phase(t, on0, sig.oncoming_capacity, sig.acting_capacity, s.fill_request)
         if phase is Phase.TORQUE and self.trajectory is not None:
-            return self.trajectory.torque_phase(t, on0, sig.oncoming_capacity, s.fill_request)
+            return self.trajectory.torque_phase(t, on0, sig.oncoming_capacity, s.fill_request, sig.offgoing_torque)
         if phase is Phase.TORQUE and not self.tss:
             # STS, after synchronisation: the oncoming clutch takes the torque over quickly; the
             # offgoing one carries what is left times handover_factor < 1 (the input drifts just past

@@ -497,17 +497,24 @@ def build(controller_id: str, context: ShiftContext, settings: Mapping[str, Any]
     gearbox = gearbox if gearbox is not None else getattr(plan, "gearbox", None)
     if tuning_name is None and controller_id == "mimo_mpc" and objects.get("trajectory") is False:
         tuning_name = "speed-phase"
-    elif tuning_name is not None and objects.get("trajectory") is None:
-        from .tunings import tuning
-
-        if not tuning(controller_id, tuning_name).planned:
-            objects["trajectory"] = False
+    elif objects.get("trajectory") is None and "trajectory" in controller_spec(controller_id).groups:
+        if not _tuning_of(controller_id, tuning_name, plan, gearbox).planned:
+            objects["trajectory"] = False  # a tuning found (and measured) without the planned path runs without it
     made = settings_objects(controller_id, settings, shift_type=plan.shift_type, gearbox=gearbox,
                             shift=(plan.from_gear, plan.to_gear), tuning=tuning_name)
     made.update({k: v for k, v in objects.items() if v is not None})
     if context.t_start is not None:
         made["settings"] = dataclasses.replace(made["settings"], t_start=float(context.t_start))
     return _FACTORIES[controller_id](context, **made)
+
+
+def _tuning_of(controller_id: str, tuning_name: str | None, plan, gearbox: str | None):
+    """The tuning a build starts from: ``tuning_name``'s, else the shift's default (:func:`default_tuning`)."""
+    from .tunings import default_tuning, tuning
+
+    if tuning_name is not None:
+        return tuning(controller_id, tuning_name)
+    return default_tuning(controller_id, plan.shift_type, gearbox=gearbox, shift=(plan.from_gear, plan.to_gear))
 
 
 def _ramp(ctx: ShiftContext, *, settings):
@@ -570,6 +577,12 @@ def _shared(ctx: ShiftContext, law_of, settings, trajectory=None):
         from .kickdown import kickdown_path  # a kick-down's planned path (release, flare, handover)
 
         path = kickdown_path(ctx.plan, settings, trajectory, params=ctx.params, dt=ctx.dt)
+    if trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.PFUS \
+            and not ctx.lockup_open and ctx.max_engine_torque is not None:
+        from .coast_upshift import coast_upshift_path  # a coast upshift's planned path (release, flare, handover)
+
+        path = coast_upshift_path(ctx.plan, settings, trajectory, max_engine_torque=float(ctx.max_engine_torque),
+                                  params=ctx.params, dt=ctx.dt)
     law = law_of(cap_on, path)
     phases = {"phases": path.phase_settings()} if hasattr(path, "phase_settings") else {}  # its reinstatement time
     return ShiftController(ctx.plan, law, dt=ctx.dt, settings=settings, element_prefix=pre, inputs=dict(ctx.inputs),

@@ -254,9 +254,11 @@ class TrajectoryPIDLaw:
         self.step_times: list[float] = []
 
     def start(self, t: float, signals: ShiftSignals) -> float:
-        """Start the (front-loaded) profile and the drive level at the measured oncoming capacity."""
+        """Start the (front-loaded) profile and the drive level at the handover's (offgoing share included)."""
         duration = self.pid.start(t, signals.slip, signals.input_torque, signals.input_speed)
-        return start_trajectory(self.pid, self.trajectory, t, signals.oncoming_capacity / self.k_on, duration)
+        return start_trajectory(self.pid, self.trajectory, t, self.trajectory.handover_drive(
+            signals.oncoming_capacity, signals.offgoing_torque), duration,
+            origin=self.trajectory.speed_phase_origin(t, signals.offgoing_torque))
 
     def step(self, t: float, signals: ShiftSignals) -> SpeedRequest:
         """Clutch on the path; engine = its feedforward less the PID's correction over :math:`|k_{on}|`."""
@@ -284,13 +286,14 @@ def _speed_pid(plan: ShiftPlan, gains: PIDGains, dt: float, duration: float, cap
 
 
 def start_trajectory(pid: SpeedPhasePID, trajectory: OutputTorquePath, t: float, drive: float,
-                     duration: float) -> float:
+                     duration: float, origin: float | None = None) -> float:
     """Front-load ``pid``'s slip profile (the shared reference), start the drive level at ``drive`` [N m].
 
     The front-loaded profile is stretched so that it crosses zero slip when the quintic of the
     same ``duration`` would (:math:`T_p = T\\,\\tau_{0,quintic}/\\tau_{0,p}`): the speed phase
     then lasts as long as the baselines', and only the shape differs.  The path reaches the
-    input torque at that crossing.  Returns the stretched duration [s].
+    input torque at that crossing.  ``origin`` [s] (default ``t``): when profile and path begin
+    (:meth:`~shift_control.trajectory.OutputTorquePath.speed_phase_origin`).  Returns the stretched duration [s].
     """
     from dataclasses import replace
 
@@ -300,8 +303,9 @@ def start_trajectory(pid: SpeedPhasePID, trajectory: OutputTorquePath, t: float,
     front = replace(quintic, exponent=trajectory.settings.exponent)
     crossing = _crossing(front.shape, level)
     stretched = duration * _crossing(quintic.shape, level) / max(crossing, 1e-6)
-    pid.profile = replace(front, duration=stretched)
-    trajectory.start_speed_phase(t, drive, stretched, crossing)
+    t0 = t if origin is None else float(origin)
+    pid.profile = replace(front, duration=stretched, t_start=t0)
+    trajectory.start_speed_phase(t0, drive, stretched, crossing)
     return stretched
 
 
@@ -477,7 +481,10 @@ class MPCSpeedLaw:
         self.shift = SpeedPhaseShift.of(plan)
         # the SISO law outside a POUS predicts with the car lumped on the output (its only MV, the acting
         # element, then moves the input with the car's sign; prediction.speed_phase_model's output_inertia)
-        self.J_vehicle = 0.0 if self.mimo or self.kind == "POUS" else vehicle_output_inertia(
+        # so does the MIMO law along a path that asks for it (shift_control.coast_upshift: its offgoing clutch
+        # brakes the car)
+        lumped = not self.mimo or bool(getattr(self.kickdown, "car_on_output", False))
+        self.J_vehicle = 0.0 if not lumped or self.kind == "POUS" else vehicle_output_inertia(
             params or DEFAULT_POWERTRAIN)
         self.model = speed_phase_model(params, self.dt, self.mimo, actuator, self.shift, self.J_vehicle)
         self.mpc = LinearMPC(self.model, tuning.settings(self.mimo, self.model.mv_names[0]), solver=solver,
@@ -570,6 +577,13 @@ class MPCSpeedLaw:
             return input_torque, max(self.e_max, input_torque)
         return (1.0 - self.cmax) * input_torque, input_torque
 
+    def _path_engine_bounds(self, t: float, input_torque: float) -> tuple[float, float]:
+        """:meth:`engine_bounds`, narrowed at ``t`` [s] by a path that bounds its engine (``speed_engine_bounds``:
+        :class:`~shift_control.coast_upshift.CoastUpshiftPath`) [N m]."""
+        lo, hi = self.engine_bounds(input_torque)
+        narrow = getattr(self.kickdown, "speed_engine_bounds", None)
+        return (lo, hi) if narrow is None else narrow(t, lo, hi)
+
     def _type_feedforward(self, t: np.ndarray, input_torque: float, drag: float) -> tuple[np.ndarray, np.ndarray]:
         """Acting clutch request and engine torque [N m] over the horizon ``t`` of a PFDS, PODS or PFUS.
 
@@ -647,7 +661,9 @@ class MPCSpeedLaw:
         return duration
 
     def _start_trajectory(self, t: float, signals: ShiftSignals, duration: float) -> float:
-        return start_trajectory(self.pid, self.trajectory, t, signals.oncoming_capacity / self.k_on, duration)
+        return start_trajectory(self.pid, self.trajectory, t, self.trajectory.handover_drive(
+            signals.oncoming_capacity, signals.offgoing_torque), duration,
+            origin=self.trajectory.speed_phase_origin(t, signals.offgoing_torque))
 
     def _trajectory_feedforward(self, tu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return trajectory_feedforward(self.trajectory, self.pid, tu, self.dt, self.preview, self.capacity)
@@ -739,7 +755,7 @@ class MPCSpeedLaw:
         self._u_ff, self._e_ff = float(u_ff[0]), float(engine_ff[0])
         if self.mimo:
             if self.kind != "POUS":
-                e_lo, e_hi = self.engine_bounds(T_in)
+                e_lo, e_hi = self._path_engine_bounds(t, T_in)
             elif self.trajectory:
                 e_lo, e_hi = self.trajectory.engine_bounds()
             else:
@@ -762,7 +778,7 @@ class MPCSpeedLaw:
         on = min(max(self._u_ff + float(du[0]), 0.0), self.capacity)
         if self.kind != "POUS":
             engine = self._e_ff + (float(du[1]) if self.mimo else 0.0)
-            lo, hi = self.engine_bounds(T_in)
+            lo, hi = self._path_engine_bounds(t, T_in)
             cut = T_in - min(max(engine, lo), hi)  # negative: the engine is raised (a blip)
         elif self.mimo and self.trajectory is not None:
             lo, hi = self.trajectory.engine_bounds()

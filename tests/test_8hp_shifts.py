@@ -33,9 +33,21 @@ def test_the_8hp_pous_complete_clean_at_250_nm(a, b):
     assert m["speed_phase_s"] < 0.8  # 1.5 s (the timeout) before
 
 
+def _stalling_settings() -> dict:
+    """The seven-speed's 3 -> 4 default before its re-search of d30f4e1 (the handover drive of the torque phase):
+    with it the 8HP's 3 -> 4 landing stalls (the newer default lands it; any setting that stalls serves)."""
+    from dataclasses import replace
+
+    from shift_control.tunings import MIMO_MPC_TUNING, MIMO_TRAJECTORY
+
+    tuning = replace(MIMO_MPC_TUNING, Np=25, q_output=0.038, r_clutch=0.0077, r_engine=0.0267, r_du_clutch=19.9,
+                     r_du_engine=14.6, disturbance_noise=1.95)
+    return {"tuning": tuning, "trajectory": replace(MIMO_TRAJECTORY, handover_time=0.0658, exponent=7.95)}
+
+
 def test_an_overdue_landing_is_replanned_and_one_on_its_way_is_not(monkeypatch):
-    # the seven-speed's default tuning on the 8HP's 3 -> 4: the landing stalls and is re-planned
-    m = _run("3", "4", tuning_name="default")
+    # a setting whose 8HP 3 -> 4 landing stalls: it is re-planned
+    m = _run("3", "4", **_stalling_settings())
     law = m["_controller"].law
     assert law.landing_replanned is not None and law.stats()["landing_replans"] == 1 == m["landing_replans"]
     assert m["oncoming_locked"] and m["phase_timeouts"] == 0
@@ -45,6 +57,6 @@ def test_an_overdue_landing_is_replanned_and_one_on_its_way_is_not(monkeypatch):
     assert seven["_controller"].law.landing_replanned is None and seven["oncoming_locked"]
     # without the re-plan the 8HP's 3 -> 4 does not complete (the failure this guards against)
     monkeypatch.setattr(speed_laws.MPCSpeedLaw, "_landing_overdue", lambda self, t, slip: False)
-    stalled = _run("3", "4", tuning_name="default")
+    stalled = _run("3", "4", **_stalling_settings())
     assert stalled["_controller"].law.landing_replanned is None
     assert not stalled["oncoming_locked"] and stalled["phase_timeouts"] == 1

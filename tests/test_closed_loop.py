@@ -233,18 +233,20 @@ def test_bad_set_ups():
         make_controller("pid", duration=0.0)
 
 
-def test_the_calibrations_move_along_the_jerk_heat_trade_off():
-    """Heat weighted less (comfort), as the project's cost (default), more (low heat): each tuned
-    the same way, each against the PID tuned on its cost; less heat costs more jerk."""
+def test_the_calibrations_each_beat_the_pid_tuned_on_their_cost():
+    """Heat weighted less (comfort), as the project's cost (default), more (low heat): each tuned the same
+    way, each against the PID tuned on its cost.  Since the speed phase starts from the torque the gearbox
+    carries (``OutputTorquePath.handover_drive``, d30f4e1) the three searches find about one point at 0.4 s
+    (jerk 0.46 x, heat 0.80 x the PID's): the trade-off they moved along before collapsed there."""
     from bondshift.experiments import calibration_front
 
-    comfort, default, low = calibration_front((TARGET,))
-    assert [r["calibration"] for r in (comfort, default, low)] == ["comfort", "default", "low heat"]
-    heat = [r["ratio_clutch_energy_J"] for r in (comfort, default, low)]
-    jerk = [r["ratio_peak_jerk_mps3"] for r in (comfort, default, low)]
-    assert heat[0] > heat[1] > heat[2] and jerk[0] < jerk[1] < jerk[2]
-    assert jerk[0] < 0.65 and heat[2] < 0.80
-    for r in (comfort, default, low):
+    rows = calibration_front((TARGET,))
+    assert [r["calibration"] for r in rows] == ["comfort", "default", "low heat"]
+    heat = [r["ratio_clutch_energy_J"] for r in rows]
+    jerk = [r["ratio_peak_jerk_mps3"] for r in rows]
+    assert max(jerk) < 0.55 and max(heat) < 0.82, (jerk, heat)
+    assert max(jerk) - min(jerk) < 0.05 and max(heat) - min(heat) < 0.03, (jerk, heat)  # one point
+    for r in rows:
         assert r["mimo_constraint_violations"] == r["pid_constraint_violations"] == 0
         assert abs(r["mimo_speed_phase_s"] - r["pid_speed_phase_s"]) <= 0.02
 

@@ -125,3 +125,20 @@ def test_no_coast_upshift_path_through_an_open_converter_nor_without_a_full_load
         closed.kickdown.phase_settings().slip_band)
     for ctl in (opened, unknown):
         assert ctl.kickdown is None and ctl.law.kickdown is None and ctl.machine.settings.reinst_time == 0.15
+
+
+def test_the_path_is_a_choice_of_each_pairs_tuning():
+    """A tuning whose search without the path reached the lower cost says ``planned = false`` and builds without it
+    (1 -> 2 and 2 -> 3 PFUS, the type's default); the 4 -> 5's was found with the path and has it."""
+    from shift_control.registry import ShiftContext, build
+    from shift_control.tunings import default_tuning
+
+    def built(a, b):
+        p = _plan(a, b)
+        return build("mimo_mpc", ShiftContext(p, capacity_limit={e: 741.0 for e in (p.oncoming, p.offgoing)},
+                                              max_engine_torque=FULL_LOAD))
+
+    assert not default_tuning("mimo_mpc", ShiftType.PFUS, shift=("1", "2")).planned
+    assert default_tuning("mimo_mpc", ShiftType.PFUS, shift=("4", "5")).planned
+    assert built("1", "2").kickdown is None and built("2", "3").kickdown is None
+    assert isinstance(built("4", "5").kickdown, CoastUpshiftPath)

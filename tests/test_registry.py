@@ -84,7 +84,10 @@ def test_settings_are_checked_by_name_type_and_range():
         settings_objects("pid", {"hold_margin": 0.5})
     objs = settings_objects("mimo_mpc", {"trajectory_exponent": 3.0, "r_clutch": 0.5})
     assert objs["trajectory"].exponent == 3.0 and objs["tuning"].r_clutch == 0.5
-    assert objs["tuning"].Np == 25  # the rest: the shipped tuning
+    from shift_control.tunings import MIMO_MPC_TUNING
+
+    # the rest: the shipped tuning
+    assert objs["tuning"].Np == MIMO_MPC_TUNING.Np and objs["tuning"].r_engine == MIMO_MPC_TUNING.r_engine
 
 
 def test_one_id_is_one_controller_on_every_shift_type():
