@@ -176,8 +176,9 @@ class CoastUpshiftPath(KickDownPath):
         The car's inertia at the gearbox output [kg m^2] (:func:`~shift_control.prediction.vehicle_output_inertia`):
         the flare's car deceleration follows the clutch's braking torque (:class:`CoastFlareProfile`); inf: the
         plan's output acceleration throughout.
-    handover_time, reinst_time, lead, release_margin, oncoming_margin, handover_factor, static_ratio, release_time, \
-pre_cut, fractions, dt
+    handover_time, reinst_time, lead, release_margin, oncoming_margin, handover_factor
+        As :class:`~shift_control.kickdown.KickDownPath`'s.
+    static_ratio, release_time, pre_cut, fractions, dt
         As :class:`~shift_control.kickdown.KickDownPath`'s.
 
     Raises

@@ -244,7 +244,7 @@ class OutputTorquePath:
         """The torque phase begins at ``t`` [s]; requests are held for ``dt`` [s].
 
         ``end_threshold`` [N m]: the offgoing torque below which the phase machine ends the
-        phase (:attr:`~shift_control.strategy.PhaseMachine.torque_threshold`), for
+        phase (``PhaseMachine.torque_threshold``, :class:`~shift_control.strategy.PhaseMachine`), for
         :meth:`speed_phase_origin`; None: the speed phase starts when the phase machine says.
         """
         self.t_torque = float(t)
