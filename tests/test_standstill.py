@@ -88,10 +88,21 @@ def test_energy_bookkeeping_of_the_drive(launch):
 
 
 def test_the_engine_stalls_with_the_lockup_closed_at_rest():
-    always = LockupSchedule(min_gear=1, close_kmh=(0.0, 0.0), close_rate=3000.0)
+    # a schedule that never opens it: no speed threshold and no engine floor
+    always = LockupSchedule(min_gear=1, close_kmh=(0.0, 0.0), close_rate=3000.0, min_engine_rpm=0.0,
+                            engine_hysteresis_rpm=0.0)
     with pytest.raises(EngineStallError, match=r"engine stalled at t = .* below the stall limit 400 rpm") as info:
         run_vehicle(lambda s: (0.0, 0.3), 3.0, "1", lockup=always)
     assert info.value.engine_speed_rpm < 400.0
+
+
+def test_the_engine_floor_keeps_the_lockup_open_at_idle():
+    # the same braked stop with the default engine floor (opens below 900 rpm, closes above 1100): at idle
+    # (750 rpm) the lock-up never closes, and the engine does not stall
+    floor = LockupSchedule(min_gear=1, close_kmh=(0.0, 0.0), close_rate=3000.0)
+    run = run_vehicle(lambda s: (0.0, 0.3), 3.0, "1", lockup=floor)
+    assert float(np.max(run.signal("cap(LU)"))) == 0.0
+    assert float(np.min(run.signal("f(engine)"))) > rpm(P.stall_speed_rpm)
 
 
 def test_check_stall_and_idle_control():
@@ -171,3 +182,12 @@ def test_creeps_forward_at_idle_when_the_brake_is_released():
     assert np.all(np.diff(v[run.time > 0.6]) > -1e-3)  # accelerating towards the creep speed, no jerk back
     assert np.min(w_e) > rpm(P.idle_speed_rpm - 100.0)  # the idle control holds the engine near idle
     assert np.max(run.log["idle_torque"]) > 0.0
+
+
+def test_the_engine_floor_has_hysteresis_and_a_checked_range():
+    s = LockupSchedule()
+    assert s.engine_allows(950.0, closed_now=True) and not s.engine_allows(850.0, closed_now=True)
+    assert not s.engine_allows(1050.0, closed_now=False) and s.engine_allows(1150.0, closed_now=False)
+    for bad in ({"min_engine_rpm": -1.0}, {"engine_hysteresis_rpm": -5.0}):
+        with pytest.raises(ValueError, match="min_engine_rpm >= 0"):
+            LockupSchedule(**bad)
