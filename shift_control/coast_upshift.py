@@ -56,6 +56,7 @@ open converter the engine torque does not reach the input as planned, as for the
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -67,11 +68,11 @@ from .kickdown import (
     KickDownError,
     KickDownPath,
     _pack,
-    _Release,
     _smooth,
     _State,
     actuator_lead,
 )
+from .kickdown import _number as _kickdown_number
 from .strategy import ShiftPlan
 
 __all__ = ["CoastFlareProfile", "CoastUpshiftError", "CoastUpshiftPath", "coast_upshift_path"]
@@ -81,12 +82,7 @@ class CoastUpshiftError(KickDownError):
     """A coast-upshift path set up with a bad parameter, or for a shift that is not a power-off upshift."""
 
 
-def _number(name: str, v: object, *, lo: float = 0.0, strict: bool = True) -> float:
-    ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
-    if not ok or not (v > lo if strict else v >= lo):
-        rel = ">" if strict else ">="
-        raise CoastUpshiftError(f"coast-upshift setting {name} must be a finite number {rel} {lo:g}, found {v!r}")
-    return float(v)
+_number = functools.partial(_kickdown_number, error=CoastUpshiftError, path="coast-upshift")
 
 
 LOCK_BAND = 0.02
@@ -217,62 +213,32 @@ class CoastUpshiftPath(KickDownPath):
         self.full_load = _number("max_engine_torque", max_engine_torque, strict=False)
         self.J_v = math.inf if vehicle_inertia == math.inf else _number("vehicle_inertia", vehicle_inertia)
         self.cmax = 1.0 + self.full_load / self.T_in  # the raise to full load as a "cut" of the magnitude
-        self.h = _number("handover_time", handover_time, strict=False)
-        self.t_r = _number("reinst_time", reinst_time)
-        self.lead = _number("lead", lead, strict=False)
-        self.release_margin = _number("release_margin", release_margin, strict=False)
-        self.on_margin = _number("oncoming_margin", oncoming_margin, lo=1.0, strict=False)
-        self.factor = _number("handover_factor", handover_factor)
-        if self.factor > 1.0:
-            raise CoastUpshiftError(f"coast-upshift setting handover_factor must be in (0, 1], found "
-                                    f"{handover_factor!r}")
-        self.static_ratio = _number("static_ratio", static_ratio, lo=1.0, strict=False)
-        self.P_new = self.i_new * self.T_in
-        self.rise_time = self.h + self.lead + self.t_r
-        self._s = _State()
-        self._r: _Release | None = None
-        self.tau_land = 0.0
-        self.J = float(plan.input_inertia)
-        self.release_time = _number("release_time", release_time)
-        self.pre_cut = _number("pre_cut", pre_cut, strict=False)
-        self.fractions = (_number("fall fraction", fractions[0]), _number("landing fraction", fractions[1]))
-        self._dt_speed = _number("dt", dt)
+        self._set_phases(handover_time=handover_time, reinst_time=reinst_time, lead=lead, release_margin=release_margin,
+                         oncoming_margin=oncoming_margin, handover_factor=handover_factor, static_ratio=static_ratio,
+                         release_time=release_time, pre_cut=pre_cut, fractions=fractions, dt=dt)
+
+    _error = CoastUpshiftError
+    _path = "coast-upshift"
+    _profile = CoastFlareProfile
 
     # --- bounds and signs -------------------------------------------------------------------
     def engine_bounds(self) -> tuple[float, float]:
         """``(lowest, highest)`` engine torque *magnitude* :math:`E' = -T_e` [N m]: full load raised, the drag."""
         return -self.full_load, self.T_in
 
-    def start_speed_phase(self, t: float, slip: float, pid) -> float:
-        r"""As :meth:`KickDownPath.start_speed_phase <shift_control.kickdown.KickDownPath.start_speed_phase>`,
-        the flare lengthened until its clutch level :math:`D' \ge 0` (the kick-down's bound is its cut limit; a
-        slipping clutch cannot push the input down, and a too short flare solved :math:`D' < 0`).  Then also
-        :math:`E_1 \ge (1 - p) T'_{in} > 0`; the landing may raise the engine further, within the law's
-        bounds.  Returns the profile's duration [s].
-
-        Raises
-        ------
-        KickDownError
-            When no flare keeps the clutch level and the engine within the bounds.
-        """
-        q = pid.profile
+    def _flare_settings(self, pid) -> dict:
+        r"""The kick-down's flare settings in magnitudes, with the car (:class:`CoastFlareProfile`) and
+        :math:`D' \ge 0`: the flare is lengthened until its clutch level is not negative (the kick-down's bound is
+        its cut limit; a slipping clutch cannot push the input down, and a too short flare solved :math:`D' < 0`).
+        Then also :math:`E_1 \ge (1 - p) T'_{in} > 0`; the landing may raise the engine further, within the law's
+        bounds.  :meth:`KickDownPath.start_speed_phase <shift_control.kickdown.KickDownPath.start_speed_phase>`
+        raises a :class:`~shift_control.kickdown.KickDownError` when no flare keeps the clutch level and the
+        engine within the bounds."""
         car = (float(self.plan.output_acceleration), self.i_new, self.J_v, pid.G)
-        kw = {"T_in": self.T_in, "J": self.J, "mG": pid.G, "car": car, "i_old": self.i_old, "P_new": self.P_new,
-              "L": self.rise_time, "static_ratio": self.static_ratio, "lowest": 0.0,
-              "pre_cut": self.pre_cut, "fractions": self.fractions,
-              "what": f"{self.plan.from_gear}->{self.plan.to_gear} at {-self.T_in:g} N m"}
-        if self._r is None:
-            self._r = _Release(t0=float(t), duration=float(q.duration), slip0=abs(float(slip)))
-            T_rem = max(q.duration - self.release_time, 0.5 * q.duration)
-            self._r.E_bl = CoastFlareProfile.planned(abs(float(slip)), q.w_end, t + self.release_time, T_rem, None,
-                                                **kw).E1
-            return q.duration
-        r = self._r
-        T_rem = max(r.t0 + r.duration - float(t), 0.5 * self.release_time, 2.0 * pid.dt)
-        r.flare = CoastFlareProfile.planned(abs(float(slip)), q.w_end, float(t), T_rem, self.release_engine(t), **kw)
-        self.tau_land = r.flare.tau_land
-        pid.profile = r.flare
-        return r.flare.duration
+        return {"T_in": self.T_in, "J": self.J, "mG": pid.G, "car": car, "i_old": self.i_old, "P_new": self.P_new,
+                "L": self.rise_time, "static_ratio": self.static_ratio, "lowest": 0.0,
+                "pre_cut": self.pre_cut, "fractions": self.fractions,
+                "what": f"{self.plan.from_gear}->{self.plan.to_gear} at {-self.T_in:g} N m"}
 
     def start_torque_phase(self, t: float, dt: float, offgoing_capacity: float, oncoming_capacity: float) -> None:
         """The torque phase begins at ``t`` [s] with the clutches' measured capacities [N m].

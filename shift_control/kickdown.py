@@ -66,11 +66,13 @@ class KickDownError(ValueError):
     """A kick-down path set up with a bad parameter, or for a shift that is not a kick-down (named)."""
 
 
-def _number(name: str, v: object, *, lo: float = 0.0, strict: bool = True) -> float:
+def _number(name: str, v: object, *, lo: float = 0.0, strict: bool = True, error: type[ValueError] = KickDownError,
+            path: str = "kick-down") -> float:
+    """``v`` as a float when it is a finite number above ``lo`` (at least, with ``strict`` False), else ``error``."""
     ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
     if not ok or not (v > lo if strict else v >= lo):
         rel = ">" if strict else ">="
-        raise KickDownError(f"kick-down setting {name} must be a finite number {rel} {lo:g}, found {v!r}")
+        raise error(f"{path} setting {name} must be a finite number {rel} {lo:g}, found {v!r}")
     return float(v)
 
 
@@ -331,25 +333,43 @@ class KickDownPath:
         self.cmax = _number("max_cut_fraction", max_cut_fraction)
         if self.cmax > 1.0:
             raise KickDownError(f"kick-down setting max_cut_fraction must be in (0, 1], found {max_cut_fraction!r}")
-        self.h = _number("handover_time", handover_time, strict=False)
-        self.t_r = _number("reinst_time", reinst_time)
-        self.lead = _number("lead", lead, strict=False)
-        self.release_margin = _number("release_margin", release_margin, strict=False)
-        self.on_margin = _number("oncoming_margin", oncoming_margin, lo=1.0, strict=False)
-        self.factor = _number("handover_factor", handover_factor)
-        self.static_ratio = _number("static_ratio", static_ratio, lo=1.0, strict=False)
+        self._set_phases(handover_time=handover_time, reinst_time=reinst_time, lead=lead, release_margin=release_margin,
+                         oncoming_margin=oncoming_margin, handover_factor=handover_factor, static_ratio=static_ratio,
+                         release_time=release_time, pre_cut=pre_cut, fractions=fractions, dt=dt)
+
+    _error: type[ValueError] = KickDownError
+    """The error of a bad setting (a subclass's own)."""
+    _path = "kick-down"
+    """The path's name in the messages."""
+    _profile = FlareProfile
+    """The flare's profile class (:meth:`start_speed_phase`)."""
+
+    def _setting(self, name: str, v: object, **kw) -> float:
+        return _number(name, v, error=self._error, path=self._path, **kw)
+
+    def _set_phases(self, *, handover_time, reinst_time, lead, release_margin, oncoming_margin, handover_factor,
+                    static_ratio, release_time, pre_cut, fractions, dt) -> None:
+        """The phases' settings, checked, and the path's state (``plan``, ``T_in``, ``i_new`` already set)."""
+        n = self._setting
+        self.h = n("handover_time", handover_time, strict=False)
+        self.t_r = n("reinst_time", reinst_time)
+        self.lead = n("lead", lead, strict=False)
+        self.release_margin = n("release_margin", release_margin, strict=False)
+        self.on_margin = n("oncoming_margin", oncoming_margin, lo=1.0, strict=False)
+        self.factor = n("handover_factor", handover_factor)
         if self.factor > 1.0:
-            raise KickDownError(f"kick-down setting handover_factor must be in (0, 1], found {handover_factor!r}")
+            raise self._error(f"{self._path} setting handover_factor must be in (0, 1], found {handover_factor!r}")
+        self.static_ratio = n("static_ratio", static_ratio, lo=1.0, strict=False)
         self.P_new = self.i_new * self.T_in
         self.rise_time = self.h + self.lead + self.t_r
         self._s = _State()
         self._r: _Release | None = None
         self.tau_land = 0.0
-        self.J = float(plan.input_inertia)
-        self.release_time = _number("release_time", release_time)
-        self.pre_cut = _number("pre_cut", pre_cut, strict=False)
-        self.fractions = (_number("fall fraction", fractions[0]), _number("landing fraction", fractions[1]))
-        self._dt_speed = _number("dt", dt)
+        self.J = float(self.plan.input_inertia)
+        self.release_time = n("release_time", release_time)
+        self.pre_cut = n("pre_cut", pre_cut, strict=False)
+        self.fractions = (n("fall fraction", fractions[0]), n("landing fraction", fractions[1]))
+        self._dt_speed = n("dt", dt)
 
     # --- the path ---------------------------------------------------------------------------
     def engine_bounds(self) -> tuple[float, float]:
@@ -389,22 +409,26 @@ class KickDownPath:
         profile by :class:`FlareProfile` landing at :math:`t_0 + T`.  Returns the profile's duration [s].
         """
         q = pid.profile
-        kw = {"T_in": self.T_in, "J": self.J, "mG": pid.m * pid.G, "i_old": self.i_old, "P_new": self.P_new,
-              "L": self.rise_time, "static_ratio": self.static_ratio, "lowest": (1.0 - self.cmax) * self.T_in,
-              "pre_cut": self.pre_cut, "fractions": self.fractions,
-              "what": f"{self.plan.from_gear}->{self.plan.to_gear} at {self.T_in:g} N m"}
+        kw = self._flare_settings(pid)
         if self._r is None:
             self._r = _Release(t0=float(t), duration=float(q.duration), slip0=abs(float(slip)))
             T_rem = max(q.duration - self.release_time, 0.5 * q.duration)
-            self._r.E_bl = FlareProfile.planned(abs(float(slip)), q.w_end, t + self.release_time, T_rem, None,
-                                                **kw).E1
+            self._r.E_bl = self._profile.planned(abs(float(slip)), q.w_end, t + self.release_time, T_rem, None,
+                                                 **kw).E1
             return q.duration
         r = self._r
         T_rem = max(r.t0 + r.duration - float(t), 0.5 * self.release_time, 2.0 * pid.dt)
-        r.flare = FlareProfile.planned(abs(float(slip)), q.w_end, float(t), T_rem, self.release_engine(t), **kw)
+        r.flare = self._profile.planned(abs(float(slip)), q.w_end, float(t), T_rem, self.release_engine(t), **kw)
         self.tau_land = r.flare.tau_land
         pid.profile = r.flare
         return r.flare.duration
+
+    def _flare_settings(self, pid) -> dict:
+        """The keywords of :meth:`FlareProfile.planned` besides the slips and times (``pid``: the speed-phase PID)."""
+        return {"T_in": self.T_in, "J": self.J, "mG": pid.m * pid.G, "i_old": self.i_old, "P_new": self.P_new,
+                "L": self.rise_time, "static_ratio": self.static_ratio, "lowest": (1.0 - self.cmax) * self.T_in,
+                "pre_cut": self.pre_cut, "fractions": self.fractions,
+                "what": f"{self.plan.from_gear}->{self.plan.to_gear} at {self.T_in:g} N m"}
 
     def releasing(self, t: float, slip: float) -> bool:
         """True while the offgoing clutch is still to break loose (the slip has not moved and it is not late)."""
