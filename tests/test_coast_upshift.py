@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plans import case_plan
 
 from shift_control.coast_upshift import CoastFlareProfile, CoastUpshiftError, CoastUpshiftPath, coast_upshift_path
 from shift_control.phases import ShiftType
@@ -14,10 +15,7 @@ FULL_LOAD = 350.0
 
 
 def _plan(a="4", b="5", kind=ShiftType.PFUS):
-    from bondshift.experiments import plan_for
-    from bondshift.results import POINTS, scenario_of
-
-    return plan_for(scenario_of(a, b, POINTS[kind][0]))
+    return case_plan(a, b, kind)
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plans import case_plan
 
 from shift_control.kickdown import FlareProfile, KickDownError, KickDownPath, kickdown_path, smoothstep
 from shift_control.phases import ShiftType
@@ -12,10 +13,7 @@ from shift_control.trajectory import TrajectorySettings
 
 
 def _plan(a="5", b="4", kind=ShiftType.PODS):
-    from bondshift.experiments import plan_for
-    from bondshift.results import POINTS, scenario_of
-
-    return plan_for(scenario_of(a, b, POINTS[kind][0]))
+    return case_plan(a, b, kind)
 
 
 @pytest.fixture(scope="module")
@@ -124,15 +122,13 @@ def test_the_mimo_mpc_completes_a_kick_down_along_the_path_with_no_violation():
 
 
 def test_no_kick_down_path_is_planned_through_an_open_converter_or_for_another_shift_type():
-    from bondshift.experiments import plan_for
-    from bondshift.results import POINTS, scenario_of
     from shift_control.registry import ShiftContext, build
 
     def context(p, **kw):
         return ShiftContext(p, max_engine_torque=300.0, capacity_limit={e: 741.0 for e in (p.oncoming, p.offgoing)},
                             **kw)
 
-    plan = plan_for(scenario_of("5", "4", POINTS[ShiftType.PODS][0]))
+    plan = _plan()
     closed = build("mimo_mpc", context(plan))
     opened = build("mimo_mpc", context(plan, lockup_open=True))
     upshift = build("mimo_mpc", context(_plan("3", "4", ShiftType.POUS)))

@@ -96,12 +96,12 @@ def test_the_mimo_mpc_lands_a_pfds_at_the_planned_duration_without_the_lock_jerk
 
 
 def test_the_landing_is_for_power_off_downshifts_only():
-    from bondshift.experiments import plan_for
-    from bondshift.results import POINTS, scenario_of
+    from plans import case_plan
+
     from shift_control.phases import ShiftType
     from shift_control.speed_laws import MPCSpeedLaw
 
-    plan = plan_for(scenario_of("4", "5", POINTS[ShiftType.PFUS][0]))
+    plan = case_plan("4", "5", ShiftType.PFUS)
     with pytest.raises(ShiftControlError, match=r"landing_exponent is for power-off downshifts \(PFDS\); the PFUS "
                                                 r"4->5 runs with landing_exponent=None"):
         MPCSpeedLaw(plan, 0.4, mimo=True, landing_exponent=4.0)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plans import case_plan
 
 from shift_control.phases import ShiftType
 
@@ -21,10 +22,7 @@ CASES = [(ShiftType.PODS, "2", "1"), (ShiftType.PODS, "5", "4"), (ShiftType.PFUS
 
 
 def _plan(shift_type: ShiftType, a: str, b: str):
-    from bondshift.experiments import plan_for
-    from bondshift.results import POINTS, scenario_of
-
-    return plan_for(scenario_of(a, b, POINTS[shift_type][0]))
+    return case_plan(a, b, shift_type)
 
 
 @pytest.mark.parametrize("shift_type, a, b", CASES)
