@@ -288,18 +288,26 @@ def cache_entry_problem(so_path: str | os.PathLike) -> str | None:
     return None
 
 
+def run_compiler(cmd: Sequence[str], what: str, *, timeout: float, hint: str = "") -> None:
+    """Run the C compiler command ``cmd`` (its first item the compiler); a failure is a :class:`CompilationError`.
+
+    The message names the compiler, its exit code, ``what`` it was doing (``"on model.c"``,
+    ``"building the FMU"``), the last 20 lines of its error output and ``hint`` (a line of advice).
+    """
+    cmd = [str(c) for c in cmd]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
+    if proc.returncode != 0:
+        tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
+        raise CompilationError(f"{Path(cmd[0]).name} failed (exit {proc.returncode}) {what}:\n{tail}"
+                               + (f"\n{hint}" if hint else ""))
+
+
 def _compile(cc: str, flags: Sequence[str], c_path: Path, so_path: Path) -> None:
     with atomic_output(so_path, mode=0o755) as tmp:
-        cmd = [cc, *flags, "-o", str(tmp), str(c_path), "-lm"]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
-        if proc.returncode != 0:
-            tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
-            raise CompilationError(
-                f"{Path(cc).name} failed (exit {proc.returncode}) on {c_path}:\n{tail}\n"
-                "check that the compiler works (e.g. 'gcc --version') or use compiled=False"
-            )
+        run_compiler([cc, *flags, "-o", str(tmp), str(c_path), "-lm"], f"on {c_path}", timeout=900,
+                     hint="check that the compiler works (e.g. 'gcc --version') or use compiled=False")
         record = json.dumps({"size": tmp.stat().st_size, "sha256": _digest(tmp)})
     write_text_atomic(check_path(so_path), record)  # after the library: a sidecar vouches for a complete file

@@ -12,15 +12,14 @@ from __future__ import annotations
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import uuid
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from codegen.compiled import find_compiler
-from codegen.errors import CompilationError, MissingDependencyError
+from codegen.compiled import find_compiler, run_compiler
+from codegen.errors import MissingDependencyError
 
 from .atomic import check_target, staging_folder
 from .csource import jacobian_sparsity, write_casadi_sources
@@ -85,13 +84,7 @@ def _compile(sources: Sequence[Path], include: Path, so_path: Path, compiler: st
     cc = find_compiler(compiler)
     ext = ".dylib" if so_path.suffix == ".dylib" else ".so"
     cmd = [cc, *CFLAGS, "-I", str(include), "-o", str(so_path.with_suffix(ext)), *map(str, sources), "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise CompilationError(f"running {' '.join(cmd)} failed: {exc}") from exc
-    if proc.returncode != 0:
-        tail = "\n".join(proc.stderr.strip().splitlines()[-20:])
-        raise CompilationError(f"{Path(cc).name} failed (exit {proc.returncode}) building the FMU:\n{tail}")
+    run_compiler(cmd, "building the FMU", timeout=600)
 
 
 def _zip_folder(folder: Path, zip_path: Path) -> None:

@@ -101,3 +101,19 @@ def test_a_truncated_entry_is_rebuilt_not_loaded(built, tmp_path):
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert proc.stdout.startswith("False ") and proc.stdout.strip().endswith("[12.0, 11.0]")
     assert "is truncated" in proc.stderr and built.name in proc.stderr and "rebuilding it" in proc.stderr
+
+
+def test_a_failing_compiler_is_one_error_with_its_exit_code_output_and_advice(tmp_path):
+    from codegen.compiled import find_compiler, run_compiler
+    from codegen.errors import CompilationError, CompilerNotFoundError
+
+    try:
+        cc = find_compiler(None)
+    except CompilerNotFoundError:
+        pytest.skip("no C compiler")
+    bad = tmp_path / "bad.c"
+    bad.write_text("int f(void) { return }\n")
+    with pytest.raises(CompilationError, match=r"failed \(exit [1-9]\d*\) on .*bad\.c:\n(.|\n)*error(.|\n)*\ncheck it"):
+        run_compiler([cc, "-c", str(bad), "-o", str(tmp_path / "bad.o")], f"on {bad}", timeout=60, hint="check it")
+    with pytest.raises(CompilationError, match=r"running no-such-compiler .* failed"):
+        run_compiler(["no-such-compiler", str(bad)], "on bad.c", timeout=60)
