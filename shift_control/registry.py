@@ -565,24 +565,31 @@ def _path(ctx: ShiftContext, settings, trajectory):
                             inversion=_model_inversion(ctx.params, SpeedPhaseShift.of(ctx.plan)))
 
 
+def _planned_path(ctx: ShiftContext, settings, trajectory):
+    """The planned path of the shift's type, or None where there is none (a PFDS lands without one, a PODS or
+    PFUS through an open converter, a PFUS without the full-load torque)."""
+    kind = ctx.plan.shift_type
+    if kind is ShiftType.POUS:
+        return _path(ctx, settings, trajectory)
+    if kind is ShiftType.PODS and not ctx.lockup_open:
+        from .kickdown import kickdown_path  # a kick-down's planned path (release, flare, handover)
+
+        return kickdown_path(ctx.plan, settings, trajectory, params=ctx.params, dt=ctx.dt)
+    if kind is ShiftType.PFUS and not ctx.lockup_open and ctx.max_engine_torque is not None:
+        from .coast_upshift import coast_upshift_path  # a coast upshift's planned path (release, flare, handover)
+
+        return coast_upshift_path(ctx.plan, settings, trajectory, max_engine_torque=float(ctx.max_engine_torque),
+                                  params=ctx.params, dt=ctx.dt)
+    return None
+
+
 def _shared(ctx: ShiftContext, law_of, settings, trajectory=None):
     from .closed_loop import ShiftController
 
     pre = ctx.element_prefix
     cap_on = ctx.capacity_limit.get(pre + ctx.plan.acting, math.inf)
-    planned = trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.POUS
-    path = _path(ctx, settings, trajectory) if planned else None
-    if trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.PODS \
-            and not ctx.lockup_open:
-        from .kickdown import kickdown_path  # a kick-down's planned path (release, flare, handover)
-
-        path = kickdown_path(ctx.plan, settings, trajectory, params=ctx.params, dt=ctx.dt)
-    if trajectory is not None and trajectory is not False and ctx.plan.shift_type is ShiftType.PFUS \
-            and not ctx.lockup_open and ctx.max_engine_torque is not None:
-        from .coast_upshift import coast_upshift_path  # a coast upshift's planned path (release, flare, handover)
-
-        path = coast_upshift_path(ctx.plan, settings, trajectory, max_engine_torque=float(ctx.max_engine_torque),
-                                  params=ctx.params, dt=ctx.dt)
+    planned = trajectory is not None and trajectory is not False
+    path = _planned_path(ctx, settings, trajectory) if planned else None
     law = law_of(cap_on, path)
     phases = {"phases": path.phase_settings()} if hasattr(path, "phase_settings") else {}  # its reinstatement time
     return ShiftController(ctx.plan, law, dt=ctx.dt, settings=settings, element_prefix=pre, inputs=dict(ctx.inputs),
