@@ -349,6 +349,19 @@ ROW_KEYS = ("completed", "peak_jerk_mps3", "clutch_energy_J", "constraint_violat
 """Metrics of each shift in the document (the first four are the CLI's promise)."""
 
 
+def _learnt(update: Mapping) -> str:
+    """The table's "learnt" cell of one shift's update: yes, partly (what was kept) or why it was rejected."""
+    if not update.get("accepted"):
+        return update.get("reason") or "-"
+    kept = update.get("kept") or []
+    return f"partly ({', '.join(kept)} kept)" if kept else "yes"
+
+
+def _accepted_mark(update: Mapping) -> str:
+    """``y`` learnt, ``p`` partly (an estimate kept), ``-`` rejected."""
+    return ("p" if update.get("kept") else "y") if update.get("accepted") else "-"
+
+
 def _row(m: Mapping) -> dict:
     return {k: (m[k] if k == "completed" else (int(m[k]) if k in ("constraint_violations", "phase_timeouts")
                                                  else float(m[k]))) for k in ROW_KEYS}
@@ -415,7 +428,7 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
                              "pedal_moved": m["pedal_moved"]})
         if adapt:
             rep = state.update(key, obs, m["_lag"])
-            row["update"] = {"accepted": rep.accepted, "reason": rep.reason}
+            row["update"] = {"accepted": rep.accepted, "reason": rep.reason, "kept": list(rep.kept)}
             row["cell"] = {k: v for k, v in vars(rep.after).items()}
         if keep_runs:
             row["_run"], row["_estimator"] = m["_run"], m["_estimator"]
@@ -475,7 +488,7 @@ def run_command(shift: str, kind: str, vary: Sequence[str], shifts: int, adapt: 
                      f"{r['clutch_energy_J'] / nom['clutch_energy_J']:5.2f}  {r['constraint_violations']:4d}  "
                      f"{r['phase_timeouts']:8d}  {r['estimate']['torque_bias']:5.3f}  "
                      f"{r['estimate']['friction_gain']:5.3f}  "
-                     f"{'yes' if upd.get('accepted') else (upd.get('reason') or '-')}")
+                     f"{_learnt(upd)}")
     if state_path is not None and adapt:
         lines.append(f"adaptation state written to {state_path}")
     return "\n".join(lines)
@@ -664,7 +677,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for r in rows:
             print(f"{r['case']} {r['controller']} adapt={r['adapt']}: jerk/nom "
                   + " ".join(f"{x['peak_jerk_mps3'] / r['nominal']['peak_jerk_mps3']:.2f}" for x in r["shifts"])
-                  + "; accepted " + "".join("y" if x.get("update", {}).get("accepted") else "-" for x in r["shifts"])
+                  + "; accepted " + "".join(_accepted_mark(x.get("update", {})) for x in r["shifts"])
                   + "; mu^ " + " ".join(f"{x['estimate']['friction_gain']:.3f}" for x in r["shifts"]))
         print("nominal:", {(r["shift"], r["type"], r["controller"]): {k: r["nominal"][k] for k in ROW_KEYS[:3]}
                            for r in rows})

@@ -45,6 +45,7 @@ __all__ = [
     "BASE_TUNINGS",
     "CONTROLLERS",
     "EQUAL_DURATION",
+    "FILL_BOX",
     "GEARBOX_PAIR_TUNINGS",
     "GEARBOX_TAGS",
     "HEAT_TARGET",
@@ -57,6 +58,7 @@ __all__ = [
     "TUNING_SCENARIOS",
     "Point",
     "case_row",
+    "choosing_path",
     "format_rows",
     "gearbox_cases",
     "gearbox_tag",
@@ -67,12 +69,17 @@ __all__ = [
     "pair_tuning_name",
     "pair_tuning_text",
     "results",
+    "retune_jobs",
     "scenario_of",
+    "stored_is_better",
     "summary",
     "tune_pair",
     "tune_type",
     "tuning_scenario",
+    "tunings_table",
     "type_box",
+    "type_records",
+    "type_tuning_text",
     "verdict",
 ]
 
@@ -125,16 +132,25 @@ the 5 -> 4 through in 0.12 s at 42 m/s^3; PODS and PFUS: the shift an earlier tu
 
 SEARCH_BOXES: Mapping[str, Mapping[str, tuple[float, float]]] = {
     "mimo_mpc": {"r_clutch": (1e-3, 10.0), "r_engine": (1e-3, 10.0), "r_du_clutch": (0.05, 100.0),
-                 "r_du_engine": (0.05, 50.0), "disturbance_noise": (1e-2, 10.0)},
+                 "r_du_engine": (0.05, 50.0), "disturbance_noise": (1e-2, 10.0), "q_output": (1e-3, 10.0)},
     "pid": {"kp": (1.0, 100.0), "ki": (1.0, 3000.0), "kd": (0.001, 0.3)},
     "mpc": {"r_clutch": (1e-3, 10.0), "r_du_clutch": (0.05, 100.0), "disturbance_noise": (1e-2, 10.0)},
 }
 """The log10 box of :func:`tune_type` per controller (the other settings: the POUS default tuning's; ``mpc``: the
-MIMO MPC's clutch weights and noise, the SISO law's only weights besides the horizon)."""
+MIMO MPC's clutch weights and noise, the SISO law's only weights besides the horizon).  ``mimo_mpc`` has the output
+weight ``q_output`` in its box as the 3 -> 4's search has (:data:`bondshift.experiments.MIMO_BOUNDS`): without it
+every type and pair kept the 3 -> 4's 0.038, and where the speed-phase mode passes the engine torque to the output (the
+ZF 8HP's 7 -> 6 PFDS) the blip drove the car at 7.8 m/s^3 (1.8 m/s^3 at q_output 3.8)."""
 
 LANDING_BOX: Mapping[str, tuple[float, float]] = {"landing_exponent": (2.0, 10.0)}
 """Added to the ``mpc`` box in a PFDS: the exponent of its landing on the synchronisation band (the MIMO MPC's is its
 trajectory's, ``trajectory_exponent``, in the same range); the search starts at the MIMO MPC's."""
+
+FILL_BOX: Mapping[str, tuple[float, float]] = {"fill_request": (2.0, 30.0)}
+"""Added to every controller's box in a PFDS: the oncoming clutch's fill level [N m]
+(:meth:`shift_control.pid_shift.PIDShiftSettings.prep_request`), from the kiss level up; the torque its torque phase
+hands over is the engine's drag, of the order of the fill level, and which level suits a shift differs from pair to
+pair.  The search starts at the shared 20 N m."""
 
 TRAJECTORY_BOX: Mapping[str, tuple[float, float]] = {"trajectory_handover_time": (0.06, 0.25),
                                                      "trajectory_exponent": (2.0, 10.0)}
@@ -143,14 +159,13 @@ the 3 -> 4's search, :data:`bondshift.experiments.MIMO_BOUNDS`)."""
 
 PAIR_TUNINGS: Mapping[ShiftType, tuple[tuple[str, str], ...]] = {
     ShiftType.POUS: (("1", "2"), ("2", "3"), ("4", "5"), ("5", "6"), ("6", "7")),
-    ShiftType.PFDS: (("2", "1"), ("4", "3"), ("6", "5"), ("7", "6")),
+    ShiftType.PFDS: (("2", "1"), ("3", "2"), ("4", "3"), ("5", "4"), ("6", "5"), ("7", "6")),
     ShiftType.PFUS: (("1", "2"), ("2", "3"), ("3", "4"), ("4", "5"), ("5", "6"), ("6", "7")),
     ShiftType.PODS: (("2", "1"), ("3", "2"), ("4", "3"), ("5", "4"), ("6", "5"), ("7", "6")),
 }
 """Gear pairs with a tuning of their own (:func:`tune_pair`), both ``pid`` and ``mimo_mpc``: the POUS besides the
-3 -> 4 (whose tunings ``pid-3-4`` and ``mimo_mpc`` are the thesis' head to head), the PFDS whose step differs
-most from the two the type's tuning is found on (2 -> 1 is one of them, its 1500 rpm speed phase missed the equal
-duration by 3 %), and every PFUS and PODS pair."""
+3 -> 4 (whose tunings ``pid-3-4`` and ``mimo_mpc`` are the thesis' head to head) and every PFDS, PFUS and PODS
+pair."""
 
 GEARBOX_PAIR_TUNINGS: Mapping[str, Mapping[ShiftType, tuple[tuple[str, str], ...]]] = {
     "zf-8hp70": {
@@ -198,10 +213,12 @@ def tuning_scenario(record: Mapping, gearbox: str = "") -> ShiftScenario:
                          gearbox=gearbox, **extra)
 
 
-def _tuning_records(shift_type: ShiftType) -> list[dict]:
-    point = POINTS[shift_type][0]
+def type_records(shift_type: ShiftType | str) -> list[dict]:
+    """The tuning scenarios of a type's tuning: its :data:`TUNING_SCENARIOS` at its first point (:data:`POINTS`)."""
+    t = ShiftType(shift_type)
+    point = POINTS[t][0]
     out = []
-    for a, b in TUNING_SCENARIOS[shift_type]:
+    for a, b in TUNING_SCENARIOS[t]:
         sc = scenario_of(a, b, point)
         out.append({"from_gear": a, "to_gear": b, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
@@ -209,75 +226,26 @@ def _tuning_records(shift_type: ShiftType) -> list[dict]:
 
 
 # ============================================================================== tuning
-def _objects(controller: str, values: Mapping[str, float]) -> dict:
-    from controllers.pid import PIDGains
-    from shift_control import tunings
-
-    if controller == "pid":
-        return {"gains": PIDGains(**values)}
-    if controller == "mpc":  # the other settings mpc.toml's (its own PFDS/PODS/PFUS tunings come from this)
-        return {"tuning": replace(tunings.MPC_TUNING, **values), "tuning_name": "default"}
-    return {"tuning": replace(tunings.MIMO_MPC_TUNING, **values)}
-
-
-def _start(controller: str, box: Mapping[str, tuple[float, float]] | None = None) -> dict[str, float]:
-    from shift_control import tunings
-
-    base = {"pid": tunings.DEFAULT_GAINS, "mpc": tunings.MPC_TUNING}.get(controller, tunings.MIMO_MPC_TUNING)
-    out = {k: float(getattr(base, k)) for k in SEARCH_BOXES[controller]}
-    if box is not None and "landing_exponent" in box:  # from the MIMO MPC's landing
-        out["landing_exponent"] = float(tunings.tuning("mimo_mpc", "default").values["trajectory_exponent"])
-    return out
-
-
 def type_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
-    """The box of :func:`tune_type`: :data:`SEARCH_BOXES`, and :data:`LANDING_BOX` for ``mpc`` in a PFDS."""
+    """The box of :func:`tune_type`: :data:`SEARCH_BOXES`; in a PFDS :data:`FILL_BOX`, and :data:`LANDING_BOX` for
+    ``mpc``."""
     box = dict(SEARCH_BOXES[controller])
-    if controller == "mpc" and ShiftType(shift_type) is ShiftType.PFDS:
-        box.update(LANDING_BOX)
+    if ShiftType(shift_type) is ShiftType.PFDS:
+        box.update(FILL_BOX)
+        if controller == "mpc":
+            box.update(LANDING_BOX)
     return box
 
 
-def tune_type(controller: str, shift_type: ShiftType | str, *, n_screen: int = 16, max_evaluations: int = 80,
-              progress=None):
-    """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its tuning file's procedure.
-
-    :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values
-    (``pid.toml``'s gains, ``mpc.toml``'s or ``mimo_mpc.toml``'s weights), ``n_screen`` screening points (seed 0),
-    ``max_evaluations`` in all, on the mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked,
-    the feasible profile's duration the target, the project's scales) over the type's
-    :data:`TUNING_SCENARIOS` at its first point.
-
-    Returns
-    -------
-    tuple
-        The :class:`shift_control.tuning.SearchResult` and the scenario records.
-    """
-    from shift_control.tuning import log_search
-
-    from .experiments import tuning_cost
-
-    t = ShiftType(shift_type)
-    records = _tuning_records(t)
-    scenarios = [tuning_scenario(r) for r in records]
-
-    def cost(values):
-        c = sum(tuning_cost(controller, sc, (TARGET,), **_objects(controller, values)) for sc in scenarios)
-        c /= len(scenarios)
-        if progress is not None:
-            progress(values, c)
-        return c
-
-    box = type_box(controller, t)
-    res = log_search(cost, box, x0=_start(controller, box), n_screen=n_screen, max_evaluations=max_evaluations)
-    return res, records
-
-
 def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
-    """The box of :func:`tune_pair`: :data:`SEARCH_BOXES`, and :data:`TRAJECTORY_BOX` for ``mimo_mpc`` in a POUS."""
+    """The box of :func:`tune_pair`: :data:`SEARCH_BOXES`; :data:`TRAJECTORY_BOX` for ``mimo_mpc`` in a POUS,
+    :data:`FILL_BOX` in a PFDS."""
     box = dict(SEARCH_BOXES[controller])
-    if controller == "mimo_mpc" and ShiftType(shift_type) is ShiftType.POUS:
+    t = ShiftType(shift_type)
+    if controller == "mimo_mpc" and t is ShiftType.POUS:
         box.update(TRAJECTORY_BOX)
+    if t is ShiftType.PFDS:
+        box.update(FILL_BOX)
     return box
 
 
@@ -292,14 +260,22 @@ def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str, gear
     return out
 
 
-def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any], gearbox: str = "") -> float:
+def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any], gearbox: str = "",
+              planned: bool = True) -> float:
     """Mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked) of ``values`` (all settings) over ``records``
-    (shifts of ``gearbox``)."""
+    (shifts of ``gearbox``).
+
+    ``planned`` False runs ``mimo_mpc`` without its planned path (``trajectory=False``,
+    :func:`shift_control.registry.build`), as a tuning file's ``planned = false`` does; the settings
+    objects are always given whole, so no stored tuning of the shifts decides what runs.
+    """
     from shift_control.tunings import objects
 
     from .experiments import tuning_cost
 
     obj = objects(controller, values)
+    if controller == "mimo_mpc" and not planned:
+        obj["trajectory"] = False
     return sum(tuning_cost(controller, tuning_scenario(r, gearbox), (TARGET,), **obj) for r in records) / len(records)
 
 
@@ -329,8 +305,73 @@ def _rounded(v: float) -> float:
     return float(f"{v:.3g}")
 
 
+def _search(controller: str, records: list[dict], base, box: Mapping[str, tuple[float, float]],
+            x0: Mapping[str, float], *, gearbox: str, planned: bool, n_screen: int, max_evaluations: int,
+            progress) -> dict:
+    """:func:`shift_control.tuning.log_search` of ``box`` over ``base``'s values on :func:`pair_cost`; see
+    :func:`tune_pair` for what it returns."""
+    import time
+
+    from shift_control.tuning import log_search
+
+    t0 = time.perf_counter()
+
+    def cost(v):
+        c = pair_cost(controller, records, {**base.values, **v}, gearbox, planned)
+        if progress is not None:
+            progress(v, c)
+        return c
+
+    res = log_search(cost, box, x0=x0, n_screen=n_screen, max_evaluations=max_evaluations)
+    values = {**base.values, **{k: _rounded(v) for k, v in res.values.items()}}
+    return {"values": values, "cost": pair_cost(controller, records, values, gearbox, planned),
+            "search_cost": res.cost, "screen_cost": res.start_cost, "n_evaluations": res.n_evaluations,
+            "n_screen": n_screen, "max_evaluations": max_evaluations, "records": records, "base": base.key,
+            "gearbox": gearbox or "seven-speed", "wall_s": time.perf_counter() - t0, "box": dict(box),
+            "planned": bool(planned), "start": dict(x0)}
+
+
+def _start(controller: str, box: Mapping[str, tuple[float, float]], base) -> dict[str, float]:
+    """x0 of a search: the base's values; a value the base lacks its settings' default (an ``mpc`` landing exponent:
+    the MIMO MPC's trajectory exponent, its landing's)."""
+    from shift_control import tunings
+    from shift_control.registry import TRAJECTORY_PREFIX
+
+    objs = tunings.objects(controller, base.values)
+    x0 = {}
+    for k in box:
+        if k in base.values:
+            x0[k] = float(base.values[k])
+        elif k == "landing_exponent":
+            x0[k] = float(tunings.tuning("mimo_mpc", "default").values["trajectory_exponent"])
+        else:
+            name = k.removeprefix(TRAJECTORY_PREFIX)
+            x0[k] = float(next(getattr(o, name) for o in objs.values() if hasattr(o, name)))
+    return x0
+
+
+def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = True, n_screen: int = 16,
+              max_evaluations: int = 80, progress=None) -> dict:
+    """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its type tuning's procedure.
+
+    :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values (``pid.toml``,
+    ``mpc.toml``, ``mimo_mpc.toml``, which also give every setting not searched; an ``mpc`` landing exponent starts
+    at the MIMO MPC's trajectory exponent), ``n_screen`` screening points (seed 0), ``max_evaluations`` in all, on
+    :func:`pair_cost` (0.4 s asked, the feasible profile's duration the target, the project's scales) over the
+    type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`).  ``planned``: as in
+    :func:`pair_cost`.  Returns what :func:`tune_pair` does.
+    """
+    from shift_control.tunings import tuning
+
+    t = ShiftType(shift_type)
+    base = tuning(controller, "default")
+    box = type_box(controller, t)
+    return _search(controller, type_records(t), base, box, _start(controller, box, base), gearbox="",
+                   planned=planned, n_screen=n_screen, max_evaluations=max_evaluations, progress=progress)
+
+
 def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, *, n_screen: int = 16,
-              max_evaluations: int = 80, progress=None, gearbox: str = "") -> dict:
+              max_evaluations: int = 80, progress=None, gearbox: str = "", planned: bool = True) -> dict:
     """Tune ``controller`` (``pid`` or ``mimo_mpc``) on one gear pair: the procedure of :func:`tune_type`.
 
     :func:`shift_control.tuning.log_search` over :func:`pair_box` from the values of the type's
@@ -338,7 +379,7 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
     screening points (seed 0), ``max_evaluations`` in all, on :func:`pair_cost` over the pair at
     both operating points of its type (:func:`pair_records`) of ``gearbox`` (empty: the seven-speed; the base
     tuning is the seven-speed's type tuning there too).  The PID and the MIMO MPC of a pair are tuned by this one
-    procedure on the same scenarios and cost.
+    procedure on the same scenarios and cost.  ``planned``: as in :func:`pair_cost`.
 
     Returns
     -------
@@ -346,32 +387,29 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
         ``values`` (every setting, the searched ones rounded to 3 significant digits), ``cost``
         (of the rounded values, re-measured), ``search_cost``, ``screen_cost``,
         ``n_evaluations``, ``n_screen``, ``max_evaluations``, ``records``, ``base`` (the base tuning's key),
-        ``gearbox`` and ``wall_s``.
+        ``gearbox``, ``wall_s``, ``box`` and ``planned``.
     """
-    import time
-
-    from shift_control.tuning import log_search
     from shift_control.tunings import tuning
 
     t = ShiftType(shift_type)
     base = tuning(controller, BASE_TUNINGS[t][controller])
-    records = pair_records(from_gear, to_gear, t, gearbox)
     box = pair_box(controller, t)
-    t0 = time.perf_counter()
+    return _search(controller, pair_records(from_gear, to_gear, t, gearbox), base, box, _start(controller, box, base),
+                   gearbox=gearbox, planned=planned, n_screen=n_screen, max_evaluations=max_evaluations,
+                   progress=progress)
 
-    def cost(v):
-        c = pair_cost(controller, records, {**base.values, **v}, gearbox)
-        if progress is not None:
-            progress(v, c)
-        return c
 
-    res = log_search(cost, box, x0={k: float(base.values[k]) for k in box}, n_screen=n_screen,
-                     max_evaluations=max_evaluations)
-    values = {**base.values, **{k: _rounded(v) for k, v in res.values.items()}}
-    return {"values": values, "cost": pair_cost(controller, records, values, gearbox), "search_cost": res.cost,
-            "screen_cost": res.start_cost, "n_evaluations": res.n_evaluations, "n_screen": n_screen,
-            "max_evaluations": max_evaluations, "records": records, "base": base.key,
-            "gearbox": gearbox or "seven-speed", "wall_s": time.perf_counter() - t0, "box": box}
+def choosing_path(tune, *args, **kwargs) -> dict:
+    """Run ``tune(*args, **kwargs)`` with and without the planned path and keep the lower cost.
+
+    The MIMO MPC's planned path of a PFUS (:mod:`shift_control.coast_upshift`) is a discrete choice of its
+    search: the kept result has ``other`` (the other choice's ``planned``, ``cost`` and ``values``), which its
+    tuning file's procedure states.
+    """
+    with_path = tune(*args, planned=True, **kwargs)
+    without = tune(*args, planned=False, **kwargs)
+    best, other = (with_path, without) if with_path["cost"] <= without["cost"] else (without, with_path)
+    return {**best, "other": {k: other[k] for k in ("planned", "cost", "values")}}
 
 
 def _toml_value(v: Any) -> str:
@@ -388,47 +426,101 @@ def _toml_value(v: Any) -> str:
     return "[" + ", ".join(_toml_value(x) for x in v) + "]"
 
 
+_COST_TEXT = (
+    "cost: bondshift.experiments.tuning_cost with 0.4 s asked (shift_control.tuning.shift_cost: peak jerk / "
+    "5 m/s^3 + clutch energy / 3.5 kJ + RMS tracking / 5 rad/s + ((speed phase - target) / (0.2 target))^2 + "
+    "10 per violation + 10 if incomplete; the target the requested 0.4 s in a POUS, the feasible profile's "
+    "duration otherwise, bondshift.experiments.cost_target)")
+
+
+def _search_text(found: Mapping, where: str) -> str:
+    box = ", ".join(f"{k.removeprefix('trajectory_')} {lo:g}-{hi:g}" for k, (lo, hi) in found["box"].items())
+    n = found.get("n_screen", 16)
+    start = found.get("start") or {}
+    x0 = ", ".join(f"{k.removeprefix('trajectory_')} {v:.3g}" for k, v in start.items())
+    x0 = f" ({x0})" if x0 else ""
+    return (f"search: {where}, shift_control.tuning.log_search over {box} (log10) from {found['base']}.toml's "
+            f"values{x0}, {n} points screened (x0 and {n - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
+            f"{found.get('max_evaluations', 80)} evaluations: {found['n_evaluations']}, {found['wall_s']:.0f} s on 2 "
+            f"shared cores; best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
+            f"significant digits: {found['cost']:.4f}; every other setting {found['base']}.toml's")
+
+
+def _choice_text(found: Mapping) -> str:
+    if "other" in found:
+        kept, other = ("with", "without") if found["planned"] else ("without", "with")
+        return (f"  The planned path is a discrete choice of the search (bondshift.results.choosing_path): the same "
+                f"procedure {other} it reached {found['other']['cost']:.4f}, so the tuning {kept} it is kept"
+                f"{'' if found['planned'] else ' (planned = false)'}.")
+    return "" if found.get("planned", True) else "  Without the planned path (planned = false)."
+
+
+def _tuning_text(controller: str, name: str, shift_type: ShiftType, found: Mapping, date: str, *, pair: bool,
+                 reproduce: str, procedure: str) -> str:
+    gearbox = found.get("gearbox", "seven-speed")
+    lines = [f"# bondshift tuning {controller}-{name}: a calibration file (bondshift sweep's format) with its record "
+             "in [tuning].", "# Its cost is reproduced by tests/test_tunings.py; shift_control/tunings.py reads it.",
+             "version = 1", f'source = "tuning {controller}-{name}"', "", "[tuning]",
+             f'controller = "{controller}"', f'name = "{name}"']
+    lines += (["shift_types = []", "exact = true", f'exact_types = ["{shift_type.value}"]'] if pair
+              else [f'shift_types = ["{shift_type.value}"]'])
+    lines += [f'gearbox = "{gearbox}"']
+    if not found.get("planned", True):
+        lines.append("planned = false")
+    lines += ["durations = [0.4]", "scenarios = ["]
+    lines += [f"    {_toml_value(r)}," for r in found["records"]]
+    lines += ["]", f'date = "{date}"', f'reproduce = "{reproduce}"', f"procedure = {_toml_value(procedure)}",
+              f"cost = {round(found['cost'], 6)!r}", "", "[tuning.scales]", "peak_jerk = 5.0", "energy = 3500.0",
+              "tracking = 5.0", "duration_tolerance = 0.2"]
+    for shift in dict.fromkeys(f"{r['from_gear']}-{r['to_gear']}" for r in found["records"]):
+        lines += ["", f"[shifts.{shift}]", f'controller = "{controller}"', f"score = {round(found['cost'], 6)!r}",
+                  f"runs = {len(found['records'])}", "", f"[shifts.{shift}.settings]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in found["values"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def _reproduce_options(found: Mapping, gearbox: str = "seven-speed") -> str:
+    out = "" if gearbox == "seven-speed" else f" --gearbox {gearbox}"
+    if found.get("n_screen", 16) != 16 or found.get("max_evaluations", 80) != 80:
+        out += f" --n-screen {found['n_screen']} --max-evaluations {found['max_evaluations']}"
+    if "other" in found:
+        out += " --choose-path"
+    elif not found.get("planned", True):
+        out += " --without-path"
+    return out
+
+
 def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, found: Mapping,
                      date: str) -> str:
     """The tuning file (:mod:`shift_control.tunings`' layout) of a :func:`tune_pair` result: exact for the pair."""
     t = ShiftType(shift_type)
     gearbox = found.get("gearbox", "seven-speed")
     name = pair_tuning_name(t, from_gear, to_gear, gearbox)
-    box = ", ".join(f"{k.removeprefix('trajectory_')} {lo:g}-{hi:g}" for k, (lo, hi) in found["box"].items())
     points = " and ".join(POINTS[t][i].label() for i in (0, 1))
     procedure = (
         f"plant: the {from_gear} -> {to_gear} {t.value} of the {gearbox} at {points} on the full powertrain "
         "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration); "
-        "cost: bondshift.experiments.tuning_cost with 0.4 s asked (shift_control.tuning.shift_cost: peak jerk / "
-        "5 m/s^3 + clutch energy / 3.5 kJ + RMS tracking / 5 rad/s + ((speed phase - target) / (0.2 target))^2 + "
-        "10 per violation + 10 if incomplete; the target the requested 0.4 s in a POUS, the feasible profile's "
-        "duration otherwise, bondshift.experiments.cost_target), mean over the two points; search: "
-        f"bondshift.results.tune_pair, shift_control.tuning.log_search over {box} (log10; "
-        f"bondshift.results.pair_box) from {found['base']}.toml's values, {found.get('n_screen', 16)} points screened "
-        f"(x0 and {found.get('n_screen', 16) - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
-        f"{found.get('max_evaluations', 80)} evaluations: {found['n_evaluations']}, {found['wall_s']:.0f} s on 2 "
-        f"shared cores; best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
-        f"significant digits: {found['cost']:.4f}; every other setting {found['base']}.toml's.  The pid and "
-        f"mimo_mpc tunings of this pair are found by this one procedure on the same scenarios.  The default of "
-        f"the {from_gear} -> {to_gear} {t.value} of the {gearbox}.")
-    gb_arg = "" if gearbox == "seven-speed" else f" --gearbox {gearbox}"
-    if found.get("n_screen", 16) != 16 or found.get("max_evaluations", 80) != 80:
-        gb_arg += f" --n-screen {found['n_screen']} --max-evaluations {found['max_evaluations']}"
-    lines = [f"# bondshift tuning {controller}-{name}: a calibration file (bondshift sweep's format) with its record "
-             "in [tuning].", "# Its cost is reproduced by tests/test_tunings.py; shift_control/tunings.py reads it.",
-             "version = 1", f'source = "tuning {controller}-{name}"', "", "[tuning]",
-             f'controller = "{controller}"', f'name = "{name}"', "shift_types = []", "exact = true",
-             f'exact_types = ["{t.value}"]', f'gearbox = "{gearbox}"', "durations = [0.4]", "scenarios = ["]
-    lines += [f"    {_toml_value(r)}," for r in found["records"]]
-    lines += ["]", f'date = "{date}"',
-              f'reproduce = "python -m bondshift.results --tune {controller} {t.value} {from_gear}-{to_gear}{gb_arg}"',
-              f"procedure = {_toml_value(procedure)}", f"cost = {round(found['cost'], 6)!r}", "",
-              "[tuning.scales]", "peak_jerk = 5.0", "energy = 3500.0", "tracking = 5.0", "duration_tolerance = 0.2",
-              "", f"[shifts.{from_gear}-{to_gear}]", f'controller = "{controller}"',
-              f"score = {round(found['cost'], 6)!r}", f"runs = {len(found['records'])}", "",
-              f"[shifts.{from_gear}-{to_gear}.settings]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in found["values"].items()]
-    return "\n".join(lines) + "\n"
+        f"{_COST_TEXT}, mean over the two points; {_search_text(found, 'bondshift.results.tune_pair')}.  The pid and "
+        "mimo_mpc tunings of this pair are found by this one procedure on the same scenarios.  The default of the "
+        f"{from_gear} -> {to_gear} {t.value} of the {gearbox}.{_choice_text(found)}")
+    reproduce = (f"python -m bondshift.results --tune {controller} {t.value} {from_gear}-{to_gear}"
+                 f"{_reproduce_options(found, gearbox)}")
+    return _tuning_text(controller, name, t, found, date, pair=True, reproduce=reproduce, procedure=procedure)
+
+
+def type_tuning_text(controller: str, shift_type: ShiftType | str, found: Mapping, date: str) -> str:
+    """The tuning file of a :func:`tune_type` result: the default of ``controller`` in the type (not exact)."""
+    t = ShiftType(shift_type)
+    shifts = ", ".join(f"{r['from_gear']} -> {r['to_gear']}" for r in found["records"])
+    durations = ", ".join(f"{r['duration']:g}" for r in found["records"])
+    procedure = (
+        f"plant: the {shifts} {t.value} of the seven-speed at {POINTS[t][0].label()} on the full powertrain "
+        "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration: "
+        f"{durations} s); {_COST_TEXT}, mean over the shifts; {_search_text(found, 'bondshift.results.tune_type')}.  "
+        f"The default of the {t.value} shifts without a tuning of their own.{_choice_text(found)}")
+    reproduce = f"python -m bondshift.results --tune {controller} {t.value}{_reproduce_options(found)}"
+    return _tuning_text(controller, t.value.lower(), t, found, date, pair=False, reproduce=reproduce,
+                        procedure=procedure)
 
 
 # ============================================================================== the cases
@@ -596,36 +688,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     ap.add_argument("--no-8hp", action="store_true", help="only the seven-speed table")
     ap.add_argument("--tune", nargs="+", metavar="ID TYPE [FROM-TO]",
-                    help="rerun the search of a tuning file (pid or mimo_mpc; PFDS, PODS or PFUS, or a type and a "
-                         "gear pair of PAIR_TUNINGS, e.g. mimo_mpc POUS 5-6) and print it")
-    ap.add_argument("--write", metavar="DIR", help="with --tune ID TYPE FROM-TO: write the tuning file into DIR")
-    ap.add_argument("--gearbox", default="", help="with --tune ID TYPE FROM-TO: a pair of this library gearbox "
-                    f"({', '.join(GEARBOX_TAGS)}; default the seven-speed)")
-    ap.add_argument("--n-screen", type=int, default=16, help="with --tune ID TYPE FROM-TO: points screened (16)")
-    ap.add_argument("--max-evaluations", type=int, default=80, help="with --tune ID TYPE FROM-TO: evaluations in "
-                    "all (80)")
+                    help="rerun the search of a tuning file (pid, mpc or mimo_mpc and PFDS, PODS or PFUS: the type's; "
+                         "or pid or mimo_mpc, a type and a gear pair, e.g. mimo_mpc POUS 5-6) and print it")
+    ap.add_argument("--retune", nargs="+", metavar="TYPE",
+                    help="rerun the search of every stored type and pair tuning of these types (of --controllers, "
+                         "types first, the pairs start from them) and write them into --write")
+    ap.add_argument("--controllers", default="pid,mpc,mimo_mpc", help="with --retune: the ids (pid,mpc,mimo_mpc)")
+    ap.add_argument("--write", metavar="DIR", help="with --tune or --retune: write the tuning files into DIR")
+    ap.add_argument("--gearbox", default="", help="with --tune ID TYPE FROM-TO or --retune: pairs of this library "
+                    f"gearbox ({', '.join(GEARBOX_TAGS)}; default the seven-speed)")
+    ap.add_argument("--n-screen", type=int, default=16, help="with --tune: points screened (16)")
+    ap.add_argument("--max-evaluations", type=int, default=80, help="with --tune: evaluations in all (80)")
+    path = ap.add_mutually_exclusive_group()
+    path.add_argument("--without-path", action="store_true", help="with --tune mimo_mpc: without its planned path")
+    path.add_argument("--choose-path", action="store_true", help="with --tune mimo_mpc: search with and without the "
+                      "planned path and keep the lower cost (as --retune does in a PFUS)")
+    ap.add_argument("--tunings", action="store_true", help="print the stored costs of the default tunings per "
+                    "gearbox, type and gear pair, and stop")
     args = ap.parse_args(argv)
-    print(f"{datetime.date.today().isoformat()}, {machine_note()}")
-    if args.tune and len(args.tune) == 3:
-        from pathlib import Path
-
-        cid, kind, (a, b) = args.tune[0], args.tune[1].upper(), args.tune[2].replace("->", "-").split("-")
-        found = tune_pair(cid, kind, a, b, gearbox=args.gearbox, n_screen=args.n_screen,
-                          max_evaluations=args.max_evaluations)
-        print(f"{cid} {kind} {a}->{b} on {found['records']}: {found['values']} cost {found['cost']:.6f} (search "
-              f"{found['search_cost']:.6f}, screening {found['screen_cost']:.6f}, {found['n_evaluations']} "
-              f"evaluations, {found['wall_s']:.0f} s)")
-        if args.write:
-            path = Path(args.write) / f"{cid}-{pair_tuning_name(kind, a, b, args.gearbox)}.toml"
-            write_text_atomic(path, pair_tuning_text(cid, kind, a, b, found, datetime.date.today().isoformat()))
-            print(f"wrote {path}")
+    if args.tunings:
+        print(tunings_table(markdown=args.markdown))
         return 0
-    if args.tune:
-        if len(args.tune) != 2:
-            ap.error("--tune takes ID TYPE or ID TYPE FROM-TO")
-        res, records = tune_type(args.tune[0], args.tune[1].upper())
-        print(f"{args.tune[0]} {args.tune[1].upper()} on {records}: best {dict(res.values)} cost {res.cost:.6f} "
-              f"(screening best {res.start_cost:.6f}, {res.n_evaluations} evaluations)")
+    print(f"{datetime.date.today().isoformat()}, {machine_note()}")
+    if args.tune or args.retune:
+        try:
+            jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox) if args.retune
+                    else [_tune_job(args)])
+        except (KeyError, ValueError) as exc:
+            ap.error(" ".join(str(exc).strip("'\"").split()))
+        for job in jobs:
+            _run_tune_job(job, args.write)
         return 0
 
     def progress(r):
@@ -646,6 +738,151 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_text_atomic(args.json, json.dumps(out, indent=1))
     print(machine_note())
     return 0
+
+
+def tunings_table(*, markdown: bool = False) -> str:
+    """The stored costs of the default tunings per gearbox, type and pair (``pid``, ``mimo_mpc``, ``mpc``).
+
+    One row per (gearbox, type, pair): the type's default (``type default``; the POUS type's are
+    ``pid.toml``, ``mimo_mpc.toml``, ``mpc.toml``) and each pair with a tuning of its own; a
+    ``mimo_mpc`` cost says whether it runs its planned path.  Read from the files
+    (:func:`shift_control.tunings.all_tunings`), so the table is what ships.
+    """
+    from shift_control.tunings import TuningFileError, default_tuning
+
+    rows = []
+    for gearbox in ("seven-speed", *GEARBOX_TAGS):
+        pairs = PAIR_TUNINGS if gearbox == "seven-speed" else GEARBOX_PAIR_TUNINGS[gearbox]
+        for t in ShiftType:
+            keys = [None] if gearbox == "seven-speed" else []
+            keys += sorted(pairs.get(t, ()), key=lambda p: (int(p[0]), int(p[1])))
+            for pair in keys:
+                cells = []
+                for cid in ("pid", "mimo_mpc", "mpc"):
+                    try:
+                        tun = default_tuning(cid, t, gearbox=gearbox, shift=pair)
+                    except TuningFileError:  # no tuning of this id for the type
+                        cells.append("-")
+                        continue
+                    if pair is not None and not tun.exact:
+                        cells.append("-")  # the pair runs the type's
+                        continue
+                    path = ("" if cid != "mimo_mpc" else (" (path)" if tun.planned else " (no path)"))
+                    cells.append(f"{tun.cost:.4f}{path}")
+                rows.append((gearbox, t.value, "type default" if pair is None else f"{pair[0]}-{pair[1]}", *cells))
+    head = ("gearbox", "type", "pair", "pid", "mimo_mpc (path)", "mpc")
+    if markdown:
+        out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+    width = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
+    return "\n".join("  ".join(str(x).ljust(w) for x, w in zip(r, width, strict=True)) for r in (head, *rows))
+
+
+def _tune_job(args) -> dict:
+    """The one search ``--tune`` asks for (see :func:`retune_jobs` for the job's keys)."""
+    if len(args.tune) not in (2, 3):
+        raise ValueError("--tune takes ID TYPE or ID TYPE FROM-TO")
+    cid, kind = args.tune[0], ShiftType(args.tune[1].upper())
+    if (args.without_path or args.choose_path) and cid != "mimo_mpc":
+        raise ValueError(f"--without-path and --choose-path are for mimo_mpc (its planned path), not {cid}")
+    pair = tuple(args.tune[2].replace("->", "-").split("-")) if len(args.tune) == 3 else None
+    if pair is not None and cid not in BASE_TUNINGS[kind]:
+        raise ValueError(f"{cid} has type tunings only (--tune {cid} {kind.value}); pairs are tuned for "
+                         f"{' and '.join(BASE_TUNINGS[kind])}")
+    if pair is None and args.gearbox:
+        raise ValueError("a type tuning is the seven-speed's; --gearbox is for a pair (ID TYPE FROM-TO)")
+    return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
+            "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
+            "n_screen": args.n_screen, "max_evaluations": args.max_evaluations}
+
+
+def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str = "") -> list[dict]:
+    """The searches that renew every stored tuning of ``types`` and ``controllers``: each type's, then its pairs'.
+
+    A job is ``controller``, ``type``, ``pair`` (None for the type's tuning), ``gearbox``, ``path`` (``"with"``,
+    ``"without"`` or ``"choose"``: the MIMO MPC's planned path of a PFUS is chosen by the search,
+    :func:`choosing_path`) and the search's ``n_screen`` and ``max_evaluations``.  Type tunings exist for PFDS,
+    PODS and PFUS of the seven-speed (``pid``, ``mpc``, ``mimo_mpc``); pair tunings of ``pid`` and ``mimo_mpc``
+    for the pairs of :data:`PAIR_TUNINGS` (:data:`GEARBOX_PAIR_TUNINGS` with ``gearbox``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown type or an id without tunings of that kind.
+    """
+    jobs = []
+    for name in types:
+        t = ShiftType(name.upper())
+        for cid in controllers:
+            if cid not in SEARCH_BOXES:
+                raise ValueError(f"no tunings of {cid!r} to renew; ids: {', '.join(SEARCH_BOXES)}")
+            path = "choose" if cid == "mimo_mpc" and t is ShiftType.PFUS else "with"
+            job = {"controller": cid, "type": t, "gearbox": gearbox, "path": path, "n_screen": 16,
+                   "max_evaluations": 80}
+            if not gearbox and t in TUNING_SCENARIOS:
+                jobs.append({**job, "pair": None})
+            if cid == "mpc":
+                continue
+            pairs = GEARBOX_PAIR_TUNINGS[gearbox][t] if gearbox else PAIR_TUNINGS[t]
+            jobs += [{**job, "pair": tuple(p)} for p in pairs]
+    return sorted(jobs, key=lambda j: j["pair"] is not None)  # the types first: the pairs start from them
+
+
+def stored_is_better(key: str, cost: float, rel_tolerance: float = 1e-3) -> str:
+    """Why the stored tuning ``key`` is kept instead of a new search's result of ``cost`` ("" if it is not).
+
+    It is kept when it still reproduces its recorded cost (within ``rel_tolerance``, as
+    ``tests/test_tunings.py`` asks: the controllers did not change under it) and that cost is not
+    higher: a renewal never replaces a tuning that is better on the present code by a worse one of a
+    search that started elsewhere or searched a larger box.  A stored tuning whose cost moved is always
+    replaced (its record would be wrong).
+    """
+    from shift_control.tunings import all_tunings
+
+    stored = all_tunings().get(key)
+    if stored is None:
+        return ""
+    again = pair_cost(stored.controller, stored.scenarios, stored.values, "" if stored.gearbox == "seven-speed"
+                      else stored.gearbox, stored.planned)
+    if abs(again - stored.cost) > rel_tolerance * stored.cost or stored.cost > cost:
+        return ""
+    return f"it reproduces its {stored.cost:.6f}, not above the search's {cost:.6f}"
+
+
+def _run_tune_job(job: Mapping, write: str | None) -> dict:
+    """Run one :func:`retune_jobs` job, print the result and write its file into ``write`` (if given)."""
+    import datetime
+    from pathlib import Path
+
+    cid, t, pair, gb = job["controller"], job["type"], job["pair"], job["gearbox"]
+    kw = {"n_screen": job["n_screen"], "max_evaluations": job["max_evaluations"]}
+    if pair is None:
+        tune, args = tune_type, (cid, t)
+    else:
+        tune, args, kw = tune_pair, (cid, t, *pair), {**kw, "gearbox": gb}
+    found = (choosing_path(tune, *args, **kw) if job["path"] == "choose"
+             else tune(*args, planned=job["path"] == "with", **kw))
+    what = f"{cid} {t.value}" + (f" {pair[0]}->{pair[1]}" if pair else "") + (f" of {gb}" if gb else "")
+    other = f"; the other path choice {found['other']['cost']:.6f}" if "other" in found else ""
+    print(f"{what}: {found['values']} cost {found['cost']:.6f} (search {found['search_cost']:.6f}, screening "
+          f"{found['screen_cost']:.6f}, {found['n_evaluations']} evaluations, {found['wall_s']:.0f} s, planned path "
+          f"{found['planned']}{other})", flush=True)
+    name = t.value.lower() if pair is None else pair_tuning_name(t, *pair, gb)
+    kept = stored_is_better(f"{cid}-{name}", found["cost"])
+    if kept:
+        print(f"kept the stored {cid}-{name}: {kept}", flush=True)
+    elif write:
+        date = datetime.date.today().isoformat()
+        text = (type_tuning_text(cid, t, found, date) if pair is None
+                else pair_tuning_text(cid, t, *pair, found, date))
+        path = Path(write) / f"{cid}-{name}.toml"
+        write_text_atomic(path, text)
+        print(f"wrote {path}", flush=True)
+        from shift_control.tunings import TUNINGS_DIR, all_tunings
+
+        if path.parent.resolve() == TUNINGS_DIR.resolve():
+            all_tunings.cache_clear()  # the next search (a pair after its type) starts from what was just written
+    return found
 
 
 if __name__ == "__main__":

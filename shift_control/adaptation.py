@@ -44,10 +44,11 @@ observations, not residuals of the prediction, so that a step of the friction, c
 one shift by the online estimate, teaches no trend), and the gain stored for the next shift is
 :math:`\operatorname{clip}(\mu + \operatorname{clip}(g(\mu_o - \mu), \pm\Delta) + \delta_a,\;
 \mu_{min}, \mu_{max})` with :math:`\delta_a = \delta` when :math:`|\delta| \ge \delta_{min}`
-and 0 else (an estimate's shift-to-shift scatter is not a drift).  A shift is **rejected**
-(nothing learnt, the reason recorded) when it was disturbed (a pedal change: the caller's flag),
-when an estimate is not converged (its standard deviation above ``max_std``), or when it is an
-outlier:
+and 0 else (an estimate's shift-to-shift scatter is not a drift).  An estimate that is not
+converged (its standard deviation above ``max_std``) keeps both estimates (they come from one
+filter) and the rest of the shift is learnt (:attr:`UpdateReport.kept`).  A shift is
+**rejected** (nothing learnt, the reason recorded) when it was disturbed (a pedal change: the
+caller's flag) or when a converged estimate is an outlier:
 :math:`|x_o - x| > k\,\sqrt{\sigma_o^2 + \sigma_c^2}` with the cell's own uncertainty
 :math:`\sigma_c = \max(\sigma_{floor}, \sigma_0/\sqrt{1 + n})` after :math:`n` accepted shifts
 (a new cell accepts what a converged estimate says; a learnt one refuses a jump); the same test
@@ -133,7 +134,8 @@ _QUANTITIES = ("torque_bias", "friction_gain", "offgoing_gain", "fill_offset_s",
 
 @dataclass(frozen=True)
 class CellState:
-    """What one cell has learnt (see the module docstring); ``shifts`` accepted, ``rejected`` refused."""
+    """What one cell has learnt (see the module docstring); ``shifts`` that taught its estimates, ``rejected`` refused
+    (a shift that taught only its measured quantities counts in neither)."""
 
     torque_bias: float = 1.0
     friction_gain: float = 1.0
@@ -160,7 +162,8 @@ class AdaptationRules:
     bounds
         ``(low, high)`` per quantity; a file value outside them is refused.
     max_std
-        An estimate with a larger standard deviation is not converged: the shift is rejected.
+        An estimate with a larger standard deviation is not converged: both estimates are kept (the
+        rest of the shift is learnt).
     outlier_sigma, prior_std, floor_std
         :math:`k`, :math:`\\sigma_0`, :math:`\\sigma_{floor}` of the outlier test.
     flare_rpm
@@ -241,13 +244,15 @@ class AdaptationRules:
 
 @dataclass(frozen=True)
 class UpdateReport:
-    """The outcome of one update: ``accepted``, the ``reason`` when not, and the cell ``before`` and ``after``."""
+    """The outcome of one update: ``accepted``, the ``reason`` when not (or what was ``kept``), the cell ``before`` and
+    ``after``; ``kept`` names the estimates an accepted shift did not learn (not converged)."""
 
     cell: str
     accepted: bool
     reason: str
     before: CellState
     after: CellState
+    kept: tuple[str, ...] = ()
 
 
 def _step(x: float, target: float, gain: float, limit: float, bounds: tuple[float, float]) -> float:
@@ -278,28 +283,31 @@ class AdaptationState:
         return self.cells.get(key, CellState())
 
     def update(self, key: str, obs: ShiftObservation, lag: TimeConstantEstimate | None = None) -> UpdateReport:
-        """Learn from one shift's observation (bounded steps; disturbed, unconverged or outlier shifts rejected).
+        """Learn from one shift's observation (bounded steps; disturbed or outlier shifts rejected).
 
         ``lag`` is the actuator time constant the shift identified (None: not measured, kept).
+        When an estimate did not converge, both estimates are kept and the rest of the shift is
+        learnt (the measured kiss point, the flare, the time constant): the two come from one
+        filter, and in a coast shift friction and engine drag are not separable within the shift,
+        so one held at its old value would make the other absorb its error, while the fill and the
+        handover are measured as in any other shift.  Only a shift whose estimates both converged
+        counts in ``shifts`` (the cell's uncertainty of them, :meth:`AdaptationRules.cell_std`).
         """
         if not isinstance(obs, ShiftObservation):
             raise AdaptationError(f"observation must be a ShiftObservation, found {type(obs).__name__}")
         if lag is not None and not isinstance(lag, TimeConstantEstimate):
             raise AdaptationError(f"lag must be a TimeConstantEstimate or None, found {type(lag).__name__}")
         r, before = self.rules, self.cell(key)
-        reason, unconverged = self._rejection(before, obs)
-        lag_reason = self._lag_rejection(before, lag)
-        if reason or lag_reason:
+        refusal = self._refusal(before, obs) or self._lag_rejection(before, lag)
+        if refusal:
             after = replace(before, rejected=before.rejected + 1)
-            if unconverged and not lag_reason and self._lag_usable(lag):
-                # the gains' estimates did not converge, the actuator's response was still measured
-                after = replace(after, time_constant_s=self._lag_step(before, lag))
-                reason += "; time_constant_s learnt"
             self.cells[key] = after
-            return UpdateReport(key, False, reason or lag_reason, before, after)
-        b = r.bounds
-        new = {"torque_bias": _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])}
-        new.update(self._friction(before, obs.friction_gain))
+            return UpdateReport(key, False, refusal, before, after)
+        unconverged = self._unconverged(obs)
+        b, new = r.bounds, {}
+        if not unconverged:  # one filter gave both: learnt together (one held, the other absorbs its error)
+            new["torque_bias"] = _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])
+            new.update(self._friction(before, obs.friction_gain))
         off, hand = before.offgoing_gain, before.handover_offset_s
         if obs.flare_rpm > r.flare_rpm:
             off = max(b["offgoing_gain"][0], off * (1.0 - r.offgoing_step))
@@ -308,7 +316,7 @@ class AdaptationState:
             hand = hand * (1.0 - r.handover_decay)
         # the offgoing pack is never assumed stronger than the oncoming one's learnt gain (a strong offgoing
         # pressure costs little, a weak one flares)
-        off = min(off, max(new["friction_gain"], b["offgoing_gain"][0]))
+        off = min(off, max(new.get("friction_gain", before.friction_gain), b["offgoing_gain"][0]))
         new["offgoing_gain"] = off
         new["handover_offset_s"] = hand
         fill = before.fill_offset_s
@@ -316,9 +324,11 @@ class AdaptationState:
             fill = _step(fill, obs.fill_delay_s, r.fill_gain, r.fill_step, b["fill_offset_s"])
         new["fill_offset_s"] = fill
         new["time_constant_s"] = self._lag_step(before, lag) if self._lag_usable(lag) else before.time_constant_s
-        after = replace(before, **new, shifts=before.shifts + 1)
+        after = replace(before, **new, shifts=before.shifts + (0 if unconverged else 1))
         self.cells[key] = after
-        return UpdateReport(key, True, "", before, after)
+        kept = ("torque_bias", "friction_gain") if unconverged else ()
+        reason = "; ".join(unconverged.values()) + ": torque_bias and friction_gain kept" if unconverged else ""
+        return UpdateReport(key, True, reason, before, after, kept)
 
     def _friction(self, cell: CellState, observed: float) -> dict[str, float]:
         """The friction gain for the next shift: level step plus the drift's trend (module docstring)."""
@@ -334,26 +344,35 @@ class AdaptationState:
         return {"friction_gain": max(mu_lo, min(mu_hi, level + applied)), "friction_trend": trend,
                 "friction_last": max(last_lo, min(last_hi, observed))}
 
-    def _rejection(self, cell: CellState, obs: ShiftObservation) -> tuple[str, bool]:
-        """``(reason, unconverged)``: why the shift teaches nothing ("" if it does), and whether only an estimate
-        did not converge (the actuator's time constant may then still be learnt; not after a disturbance or an
-        outlier)."""
+    @staticmethod
+    def _estimates(obs: ShiftObservation) -> tuple[tuple[str, float, float], ...]:
+        return (("torque_bias", obs.torque_bias, obs.torque_bias_std),
+                ("friction_gain", obs.friction_gain, obs.friction_gain_std))
+
+    def _unconverged(self, obs: ShiftObservation) -> dict[str, str]:
+        """The estimates of ``obs`` that did not converge (name -> why): not finite, or their std above ``max_std``."""
+        out = {}
+        for name, value, std in self._estimates(obs):
+            if not (math.isfinite(value) and math.isfinite(std)):
+                out[name] = f"{name} estimate not finite"
+            elif std > self.rules.max_std:
+                out[name] = f"{name} estimate not converged (std {std:.3f} > {self.rules.max_std:g})"
+        return out
+
+    def _refusal(self, cell: CellState, obs: ShiftObservation) -> str:
+        """Why the shift teaches nothing ("" if it teaches): disturbed, or a converged estimate is an outlier."""
         r = self.rules
         if obs.disturbed:
-            return "disturbed shift (pedal change)", False
-        unconverged = ""
-        for name, value, std in (("torque_bias", obs.torque_bias, obs.torque_bias_std),
-                                 ("friction_gain", obs.friction_gain, obs.friction_gain_std)):
-            if not (math.isfinite(value) and math.isfinite(std)):
-                unconverged = unconverged or f"{name} estimate not finite"
-            elif std > r.max_std:
-                unconverged = unconverged or f"{name} estimate not converged (std {std:.3f} > {r.max_std:g})"
-            else:
-                spread = r.outlier_sigma * math.hypot(std, r.cell_std(cell.shifts))
-                if abs(value - getattr(cell, name)) > spread:
-                    return (f"outlier: {name} {value:.3f} is more than {r.outlier_sigma:g} sigma ({spread:.3f}) from "
-                            f"the learnt {getattr(cell, name):.3f}"), False
-        return unconverged, bool(unconverged)
+            return "disturbed shift (pedal change)"
+        unconverged = self._unconverged(obs)
+        for name, value, std in self._estimates(obs):
+            if name in unconverged:
+                continue
+            spread = r.outlier_sigma * math.hypot(std, r.cell_std(cell.shifts))
+            if abs(value - getattr(cell, name)) > spread:
+                return (f"outlier: {name} {value:.3f} is more than {r.outlier_sigma:g} sigma ({spread:.3f}) from "
+                        f"the learnt {getattr(cell, name):.3f}")
+        return ""
 
     def _lag_usable(self, lag: TimeConstantEstimate | None) -> bool:
         return lag is not None and lag.identified and lag.std_s <= self.rules.lag_max_std

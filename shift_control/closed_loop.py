@@ -21,7 +21,8 @@ PFUS (:meth:`~shift_control.speed_laws.MPCSpeedLaw.engine_bounds`).
 phase       requests
 =========== ===========================================================================
 before      offgoing clamped (``clamp``), oncoming empty
-PREP        oncoming ``fill_request``; offgoing lowered to ``hold_margin`` x its torque
+PREP        oncoming ``fill_request`` (``kiss_request`` in a PFUS: ``PIDShiftSettings.prep_request``);
+            offgoing lowered to ``hold_margin`` x its torque
 TORQUE      oncoming ramps to its static torque in ``torque_time``; offgoing carries the
             rest of the *measured* input torque beside the oncoming clutch's measured
             capacity, times ``hold_margin``
@@ -270,7 +271,8 @@ class ShiftController:
         if phase is None:
             return 0.0, self.off_clamp, 0.0
         if phase is Phase.PREP:
-            return s.fill_request, self.off_hold if self.kickdown is None else self.kickdown.prep_offgoing(), 0.0
+            off = self.off_hold if self.kickdown is None else self.kickdown.prep_offgoing()
+            return s.prep_request(self.plan.shift_type), off, 0.0
         if phase is Phase.TORQUE and self.kickdown is not None:
             return self.kickdown.torque_phase(t, on0, sig.oncoming_capacity, sig.acting_capacity, s.fill_request)
         if phase is Phase.TORQUE and self.trajectory is not None:

@@ -77,7 +77,7 @@ from controllers.pid import PID, PIDError, PIDGains
 from controllers.pid import check_number as _number
 from controllers.profiles import SpeedProfile
 
-from .phases import Phase
+from .phases import Phase, ShiftType
 from .strategy import PhaseMachine, PhaseSettings, ShiftPlan
 
 __all__ = [
@@ -362,7 +362,7 @@ class PIDShiftSettings:
         When the speed phase has to be longer than asked (infeasible otherwise), the phase
         machine's speed timeout is raised to the profile duration plus this margin [s].
     fill_request
-        Request that fills the oncoming clutch in ``PREP``.
+        Request that fills the oncoming clutch in ``PREP`` (:meth:`prep_request`: not in a PFUS).
     kiss_request
         Request that keeps the oncoming clutch filled with (almost) no torque during the
         speed phase of an STS shift; its measured capacity ``cap(<oncoming>)`` enters the
@@ -431,6 +431,27 @@ class PIDShiftSettings:
                 _number(f"setting {f.name}", v, non_negative=True)
 
 
+    def prep_request(self, shift_type: ShiftType) -> float:
+        """The oncoming clutch's request in ``PREP`` [N m]: ``kiss_request`` in a PFUS, else ``fill_request``.
+
+        The chamber fills in the same time whatever the request (:mod:`gearbox_models.actuator`);
+        what the level changes is the pressure the chamber is driven towards once it is full.  In a
+        power-off upshift the oncoming clutch carries nothing but ``kiss_request`` for the seconds its
+        speed phase lasts, and a fill level above it, which the pressure was still rising towards when
+        the phase began, started that phase against a 6-8 N m drag decaying with the valve's lag (the
+        5 -> 6 at 2500 rpm: the offgoing clutch, held just above its break-loose torque, slipped with
+        the step; the MIMO MPC's peak jerk 0.90 -> 0.53 m/s^3 without it, the PID's 0.54 -> 0.46).
+
+        Elsewhere the fill level is the one the torque phase starts from.  In a PFDS the torque handed
+        over is the engine's drag, 5-50 N m at the oncoming clutch, of the order of the fill level
+        itself, and what suits a pair differs (from the kiss level the MIMO MPC's 5 -> 4 at 1500 rpm
+        went from 2.38 to 0.95 m/s^3, its 7 -> 6 from 0.7 to 1.7): ``fill_request`` is searched per
+        PFDS pair (:data:`bondshift.results.FILL_BOX`).  In a kick-down (PODS), re-searched from the
+        kiss level, the MIMO MPC's 4 -> 3 tuning cost 2.31 against 1.88 from the fill level.
+        """
+        return self.kiss_request if ShiftType(shift_type) is ShiftType.PFUS else self.fill_request
+
+
 _PHASES = PhaseSettings()
 
 
@@ -462,7 +483,8 @@ class PIDShiftController:
     phase       requests
     =========== =================================================================
     before      offgoing held (``clamp``), oncoming empty
-    PREP        oncoming ``fill_request``; offgoing lowered to the hold level
+    PREP        oncoming ``fill_request`` (``kiss_request`` in a PFUS,
+                :meth:`PIDShiftSettings.prep_request`); offgoing lowered to the hold level
     TORQUE, TSS oncoming ramps to its static torque, offgoing carries the rest
     SPEED, TSS  oncoming :class:`SpeedPhasePID`; offgoing 0; engine cut (POUS)
     SPEED, STS  offgoing :class:`SpeedPhasePID`; oncoming kept filled (``kiss_request``)
@@ -617,7 +639,7 @@ class PIDShiftController:
         if phase is None:
             return 0.0, s.clamp * self.off_static + s.hold_offset, 0.0
         if phase is Phase.PREP:
-            return s.fill_request, self.off_hold, 0.0
+            return s.prep_request(self.plan.shift_type), self.off_hold, 0.0
         if phase is Phase.TORQUE:
             r = min(1.0, (t - t0) / (s.torque_time if tss else s.handover_time))
             on = on0 + r * (max(self.on_static, s.fill_request) - on0)

@@ -1,6 +1,7 @@
 """Shift-to-shift adaptation (issue 14, item 2): bounded steps, outliers rejected, the versioned file."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -40,17 +41,36 @@ def test_steps_are_bounded_and_converge():
     assert c.handover_offset_s == 0.0  # clean shifts take it back
 
 
-def test_disturbed_unconverged_and_outlier_shifts_teach_nothing():
+def test_disturbed_and_outlier_shifts_teach_nothing():
     st = AdaptationState("seven-speed")
     for _ in range(5):
         st.update(KEY, _obs())
     before = st.cell(KEY)
-    for obs, reason in ((_obs(disturbed=True), "disturbed"), (_obs(std=0.3), "not converged"),
-                        (_obs(beta=1.3), "outlier")):
+    for obs, reason in ((_obs(disturbed=True, fill=0.05), "disturbed"), (_obs(beta=1.3, fill=0.05), "outlier")):
         r = st.update(KEY, obs)
-        assert not r.accepted and reason in r.reason
+        assert not r.accepted and reason in r.reason and r.after == replace(r.before, rejected=r.before.rejected + 1)
     after = st.cell(KEY)
-    assert after.torque_bias == before.torque_bias and after.rejected == 3
+    assert after.torque_bias == before.torque_bias and after.fill_offset_s == before.fill_offset_s
+    assert after.rejected == 2
+
+
+def test_an_unconverged_estimate_is_kept_and_the_rest_of_the_shift_learnt():
+    # a coast shift: friction and engine drag are not separable within it, its fill and flare are measured
+    st = AdaptationState("seven-speed")
+    r = st.update(KEY, _obs(std=0.3, beta=0.7, mu=0.7, fill=0.05, flare=100))
+    assert r.accepted and r.kept == ("torque_bias", "friction_gain")
+    assert "friction_gain estimate not converged (std 0.300 > 0.08)" in r.reason and r.reason.endswith("kept")
+    c = r.after
+    assert (c.torque_bias, c.friction_gain, c.friction_trend) == (1.0, 1.0, 0.0)  # kept
+    assert c.fill_offset_s == pytest.approx(0.02) and c.offgoing_gain < 1.0 and c.handover_offset_s > 0
+    assert c.shifts == 0 and c.rejected == 0  # the cell's uncertainty of its estimates is unchanged
+    one = _obs(beta=0.9, mu=0.9)
+    partly = ShiftObservation(**{**vars(one), "friction_gain_std": 0.3})  # the torque bias alone converged
+    r = st.update(KEY, partly)
+    assert r.kept == ("torque_bias", "friction_gain")  # one filter: held together
+    assert (r.after.torque_bias, r.after.friction_gain, r.after.shifts) == (1.0, 1.0, 0)
+    r = st.update(KEY, _obs(beta=0.9, mu=0.9))
+    assert r.accepted and not r.kept and r.reason == "" and r.after.shifts == 1
 
 
 def test_file_round_trip_is_atomic_and_complete(tmp_path):
@@ -152,7 +172,7 @@ def test_an_unconverged_shift_still_teaches_the_time_constant_a_disturbed_one_do
     st = AdaptationState("seven-speed")
     lag = TimeConstantEstimate(0.06, 0.001, 30)
     r = st.update(KEY, _obs(std=0.3), lag)
-    assert not r.accepted and "not converged" in r.reason and "time_constant_s learnt" in r.reason
+    assert r.accepted and "not converged" in r.reason and r.kept == ("torque_bias", "friction_gain")
     assert r.after.time_constant_s > r.before.time_constant_s and r.after.friction_gain == r.before.friction_gain
     r = st.update(KEY, _obs(disturbed=True), lag)
     assert not r.accepted and r.after.time_constant_s == r.before.time_constant_s

@@ -55,7 +55,8 @@ def test_the_default_tuning_of_a_shift_and_of_a_type():
     for cid in ("pid", "mimo_mpc"):
         assert default_tuning(cid, "POUS", shift=("6", "7")).key == f"{cid}-pous-6-7"
         assert default_tuning(cid, "PFDS", shift=("7", "6")).key == f"{cid}-pfds-7-6"
-        assert default_tuning(cid, "PFDS", shift=("5", "4")).key == f"{cid}-pfds"
+        assert default_tuning(cid, "PFDS", shift=("5", "4")).key == f"{cid}-pfds-5-4"
+        assert default_tuning(cid, "PFDS", shift=("2", "1"), gearbox="simpson-3").key == f"{cid}-pfds"
     assert default_tuning("pid", "PFDS").key == "pid-pfds" and default_tuning("mimo_mpc", "POUS").key == "mimo_mpc"
     assert [default_tuning("mimo_mpc", t).key for t in ("PODS", "PFUS", "PFDS")] == [
         "mimo_mpc-pods", "mimo_mpc-pfus", "mimo_mpc-pfds"]
