@@ -715,7 +715,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox) if args.retune
                     else [_tune_job(args)])
         except (KeyError, ValueError) as exc:
-            ap.error(" ".join(str(exc).strip("'\"").split()))
+            ap.error(" ".join(str(exc.args[0] if exc.args else exc).split()))  # a KeyError's own text, unquoted
         for job in jobs:
             _run_tune_job(job, args.write)
         return 0
@@ -778,11 +778,19 @@ def tunings_table(*, markdown: bool = False) -> str:
     return "\n".join("  ".join(str(x).ljust(w) for x, w in zip(r, width, strict=True)) for r in (head, *rows))
 
 
+def _shift_type(name: str) -> ShiftType:
+    """The shift type called ``name`` (any case), or a ValueError naming the types."""
+    try:
+        return ShiftType(str(name).upper())
+    except ValueError:
+        raise ValueError(f"unknown shift type {name!r}; types: {', '.join(t.value for t in ShiftType)}") from None
+
+
 def _tune_job(args) -> dict:
     """The one search ``--tune`` asks for (see :func:`retune_jobs` for the job's keys)."""
     if len(args.tune) not in (2, 3):
         raise ValueError("--tune takes ID TYPE or ID TYPE FROM-TO")
-    cid, kind = args.tune[0], ShiftType(args.tune[1].upper())
+    cid, kind = args.tune[0], _shift_type(args.tune[1])
     if (args.without_path or args.choose_path) and cid != "mimo_mpc":
         raise ValueError(f"--without-path and --choose-path are for mimo_mpc (its planned path), not {cid}")
     pair = tuple(args.tune[2].replace("->", "-").split("-")) if len(args.tune) == 3 else None
@@ -791,6 +799,9 @@ def _tune_job(args) -> dict:
                          f"{' and '.join(BASE_TUNINGS[kind])}")
     if pair is None and args.gearbox:
         raise ValueError("a type tuning is the seven-speed's; --gearbox is for a pair (ID TYPE FROM-TO)")
+    if pair is not None:  # before any search: a gearbox without a tag, an unknown gear or gearbox
+        pair_tuning_name(kind, *pair, args.gearbox)
+        pair_records(*pair, kind, args.gearbox)
     return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
             "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
             "n_screen": args.n_screen, "max_evaluations": args.max_evaluations}
@@ -812,7 +823,7 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
     """
     jobs = []
     for name in types:
-        t = ShiftType(name.upper())
+        t = _shift_type(name)
         for cid in controllers:
             if cid not in SEARCH_BOXES:
                 raise ValueError(f"no tunings of {cid!r} to renew; ids: {', '.join(SEARCH_BOXES)}")

@@ -37,7 +37,7 @@ def test_a_renewal_of_another_gearbox_has_its_pairs_only():
 
 
 @pytest.mark.parametrize("types, controllers, match", [
-    (["XX"], ["pid"], "'XX' is not a valid ShiftType"),
+    (["XX"], ["pid"], "unknown shift type 'XX'; types: POUS, PODS, PFUS, PFDS"),
     (["PFUS"], ["ramp"], "no tunings of 'ramp' to renew; ids: mimo_mpc, pid, mpc"),
 ])
 def test_a_renewal_of_what_has_no_tunings_is_refused(types, controllers, match):
@@ -82,6 +82,9 @@ def test_a_type_file_is_the_types_default_with_one_table_per_shift():
     (["--tune", "pid"], "--tune takes ID TYPE or ID TYPE FROM-TO"),
     (["--tune", "pid", "PFUS", "--gearbox", "zf-8hp70"], "a type tuning is the seven-speed's"),
     (["--retune", "PFUS", "--controllers", "ramp"], "no tunings of 'ramp' to renew"),
+    (["--retune", "XX"], "unknown shift type 'XX'; types: POUS"),
+    (["--tune", "pid", "PFUS", "5-6", "--gearbox", "simpson-3"], "gearbox 'simpson-3' has no tag for its tunings"),
+    (["--tune", "pid", "PFUS", "5-9"], "unknown gear '9' of seven-speed"),
 ])
 def test_a_bad_tuning_command_line_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
