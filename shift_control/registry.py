@@ -498,14 +498,35 @@ def build(controller_id: str, context: ShiftContext, settings: Mapping[str, Any]
     if tuning_name is None and controller_id == "mimo_mpc" and objects.get("trajectory") is False:
         tuning_name = "speed-phase"
     elif objects.get("trajectory") is None and "trajectory" in controller_spec(controller_id).groups:
-        if not _tuning_of(controller_id, tuning_name, plan, gearbox).planned:
-            objects["trajectory"] = False  # a tuning found (and measured) without the planned path runs without it
+        tuned = _tuning_of(controller_id, tuning_name, plan, gearbox)
+        if not tuned.planned or _below_tuned_kickdown(plan, tuned):
+            objects["trajectory"] = False  # found (and measured) without the planned path, or outside where it was
     made = settings_objects(controller_id, settings, shift_type=plan.shift_type, gearbox=gearbox,
                             shift=(plan.from_gear, plan.to_gear), tuning=tuning_name)
     made.update({k: v for k, v in objects.items() if v is not None})
     if context.t_start is not None:
         made["settings"] = dataclasses.replace(made["settings"], t_start=float(context.t_start))
     return _FACTORIES[controller_id](context, **made)
+
+
+def _below_tuned_kickdown(plan, tuned) -> bool:
+    """Whether a kick-down (PODS) has less input torque than any scenario its tuning was found on.
+
+    Such a shift runs the MIMO MPC's speed-phase law on the tuning's weights without the kick-down
+    path (:mod:`shift_control.kickdown`), as it does with the lock-up open.  The path's release, pre-cut
+    and reinstatement were chosen at the PODS points (120 and 200 N m, ``kickdown.REINSTATEMENT_TIME``),
+    and outside them nothing checked it.  In the WLTC (``benchmarks.bench_simulator --cycle``; 9
+    kick-downs at 27-75 N m) the drive without the path below 120 N m had one excursion beyond the GTR 15
+    band of 0.55 s (two of 1.05 s with it), a largest peak of 34.7 against 41.8 m/s^3, 144 against
+    148 kJ; the light-pedal 4 -> 3 at 27 N m still flares for 1.6 s, with the path or without (its input
+    torque is small), and the driver's pressing on re-targets it.  The power-on upshifts keep their path
+    at any torque: the same rule for them gave 63 against 22 shifts above 10 m/s^3 (the light-pedal
+    1 -> 2 and 2 -> 3 of the drive need it).
+    """
+    if plan.shift_type is not ShiftType.PODS:
+        return False
+    tuned_range = tuned.input_torque_range
+    return tuned_range is not None and abs(float(plan.input_torque)) < tuned_range[0]
 
 
 def _tuning_of(controller_id: str, tuning_name: str | None, plan, gearbox: str | None):

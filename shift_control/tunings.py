@@ -163,6 +163,12 @@ class Tuning:
     path: Path = field(default=Path(), compare=False)
 
     @property
+    def input_torque_range(self) -> tuple[float, float] | None:
+        """``(lowest, highest)`` magnitude of the engine torque of its scenarios [N m]; None without scenarios."""
+        torques = [abs(float(sc["engine_torque"])) for sc in self.scenarios if "engine_torque" in sc]
+        return (min(torques), max(torques)) if torques else None
+
+    @property
     def key(self) -> str:
         """``"<id>"`` for a default tuning, else ``"<id>-<name>"`` (the file's stem)."""
         return self.controller if self.name == "default" else f"{self.controller}-{self.name}"

@@ -135,3 +135,25 @@ def test_no_kick_down_path_is_planned_through_an_open_converter_or_for_another_s
     assert isinstance(closed.kickdown, KickDownPath) and closed.machine.settings.reinst_time == closed.kickdown.t_r
     assert opened.kickdown is None and opened.law.kickdown is None and opened.machine.settings.reinst_time == 0.15
     assert upshift.kickdown is None and upshift.trajectory is not None
+
+
+def test_a_kick_down_below_the_torque_its_tuning_was_found_at_runs_without_the_path():
+    # the PODS tunings are found at 120 and 200 N m: a light-pedal kick-down (the WLTC's 4 -> 3 at 27-47 N m) runs
+    # the speed-phase law on the same weights without the path; a power-on upshift keeps its path at any torque
+    from bondshift.experiments import plan_for
+    from bondshift.scenarios import ShiftScenario
+    from shift_control.registry import ShiftContext, build
+    from shift_control.tunings import default_tuning
+
+    def built(a, b, torque):
+        p = plan_for(ShiftScenario(a, b, 2000.0, torque))
+        return build("mimo_mpc", ShiftContext(p, max_engine_torque=300.0,
+                                              capacity_limit={e: 741.0 for e in (p.oncoming, p.offgoing)}))
+
+    lowest = default_tuning("mimo_mpc", ShiftType.PODS, shift=("4", "3")).input_torque_range[0]
+    assert lowest == pytest.approx(120.0)
+    assert isinstance(built("4", "3", lowest).kickdown, KickDownPath)
+    light = built("4", "3", 0.5 * lowest)
+    assert light.kickdown is None and light.law.kickdown is None
+    assert light.law.tuning == default_tuning("mimo_mpc", ShiftType.PODS, shift=("4", "3")).objects()["tuning"]
+    assert built("1", "2", 30.0).trajectory is not None
