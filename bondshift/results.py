@@ -851,7 +851,7 @@ def stored_is_better(key: str, cost: float, rel_tolerance: float = 1e-3) -> str:
     from shift_control.tunings import all_tunings
 
     stored = all_tunings().get(key)
-    if stored is None:
+    if stored is None or tuple(stored.durations) != (TARGET,):  # another procedure's (the 3 -> 4's at 0.3-0.5 s)
         return ""
     again = pair_cost(stored.controller, stored.scenarios, stored.values, "" if stored.gearbox == "seven-speed"
                       else stored.gearbox, stored.planned)

@@ -135,6 +135,7 @@ def test_a_renewal_keeps_a_stored_tuning_that_is_still_as_good():
     assert "reproduces its" in R.stored_is_better(stored.key, stored.cost * 1.01)
     assert R.stored_is_better(stored.key, stored.cost * 0.99) == ""  # the search did better: replaced
     assert R.stored_is_better("pid-pous-9-9", 1.0) == ""  # nothing stored
+    assert R.stored_is_better("pid-3-4", 1e6) == ""  # another procedure's (0.3, 0.4 and 0.5 s): not comparable
 
 
 def test_the_tunings_table_is_read_from_the_files():
