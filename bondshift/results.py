@@ -788,12 +788,14 @@ def _shift_type(name: str) -> ShiftType:
 
 def _tune_job(args) -> dict:
     """The one search ``--tune`` asks for (see :func:`retune_jobs` for the job's keys)."""
+    from .scenario_file import parse_shift
+
     if len(args.tune) not in (2, 3):
         raise ValueError("--tune takes ID TYPE or ID TYPE FROM-TO")
     cid, kind = args.tune[0], _shift_type(args.tune[1])
     if (args.without_path or args.choose_path) and cid != "mimo_mpc":
         raise ValueError(f"--without-path and --choose-path are for mimo_mpc (its planned path), not {cid}")
-    pair = tuple(args.tune[2].replace("->", "-").split("-")) if len(args.tune) == 3 else None
+    pair = parse_shift(args.tune[2]) if len(args.tune) == 3 else None
     if pair is not None and cid not in BASE_TUNINGS[kind]:
         raise ValueError(f"{cid} has type tunings only (--tune {cid} {kind.value}); pairs are tuned for "
                          f"{' and '.join(BASE_TUNINGS[kind])}")

@@ -298,12 +298,12 @@ class AdaptationState:
         if lag is not None and not isinstance(lag, TimeConstantEstimate):
             raise AdaptationError(f"lag must be a TimeConstantEstimate or None, found {type(lag).__name__}")
         r, before = self.rules, self.cell(key)
-        refusal = self._refusal(before, obs) or self._lag_rejection(before, lag)
+        unconverged = self._unconverged(obs)
+        refusal = self._refusal(before, obs, unconverged) or self._lag_rejection(before, lag)
         if refusal:
             after = replace(before, rejected=before.rejected + 1)
             self.cells[key] = after
             return UpdateReport(key, False, refusal, before, after)
-        unconverged = self._unconverged(obs)
         b, new = r.bounds, {}
         if not unconverged:  # one filter gave both: learnt together (one held, the other absorbs its error)
             new["torque_bias"] = _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])
@@ -359,12 +359,12 @@ class AdaptationState:
                 out[name] = f"{name} estimate not converged (std {std:.3f} > {self.rules.max_std:g})"
         return out
 
-    def _refusal(self, cell: CellState, obs: ShiftObservation) -> str:
-        """Why the shift teaches nothing ("" if it teaches): disturbed, or a converged estimate is an outlier."""
+    def _refusal(self, cell: CellState, obs: ShiftObservation, unconverged: Mapping[str, str]) -> str:
+        """Why the shift teaches nothing ("" if it teaches): disturbed, or a converged estimate (one not in
+        ``unconverged``, :meth:`_unconverged`) is an outlier."""
         r = self.rules
         if obs.disturbed:
             return "disturbed shift (pedal change)"
-        unconverged = self._unconverged(obs)
         for name, value, std in self._estimates(obs):
             if name in unconverged:
                 continue

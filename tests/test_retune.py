@@ -85,6 +85,7 @@ def test_a_type_file_is_the_types_default_with_one_table_per_shift():
     (["--retune", "XX"], "unknown shift type 'XX'; types: POUS"),
     (["--tune", "pid", "PFUS", "5-6", "--gearbox", "simpson-3"], "gearbox 'simpson-3' has no tag for its tunings"),
     (["--tune", "pid", "PFUS", "5-9"], "unknown gear '9' of seven-speed"),
+    (["--tune", "pid", "PFUS", "56"], "a shift is written FROM-TO (e.g. '3-4'), found '56'"),
 ])
 def test_a_bad_tuning_command_line_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
