@@ -350,16 +350,23 @@ ROW_KEYS = ("completed", "peak_jerk_mps3", "clutch_energy_J", "constraint_violat
 
 
 def _learnt(update: Mapping) -> str:
-    """The table's "learnt" cell of one shift's update: yes, partly (what was kept) or why it was rejected."""
+    """The table's "learnt" cell of one shift's update: yes, weakly (at a weight), partly (what was kept) or why it
+    was rejected."""
     if not update.get("accepted"):
         return update.get("reason") or "-"
     kept = update.get("kept") or []
-    return f"partly ({', '.join(kept)} kept)" if kept else "yes"
+    if kept:
+        return f"partly ({', '.join(kept)} kept)"
+    weight = update.get("weight", 1.0)
+    return f"weakly (weight {weight:.2f})" if weight < 1.0 else "yes"
 
 
 def _accepted_mark(update: Mapping) -> str:
-    """``y`` learnt, ``p`` partly (an estimate kept), ``-`` rejected."""
-    return ("p" if update.get("kept") else "y") if update.get("accepted") else "-"
+    """``y`` learnt, ``w`` weakly (the estimates at a weight below 1), ``p`` partly (the estimates kept), ``-``
+    rejected."""
+    if not update.get("accepted"):
+        return "-"
+    return "p" if update.get("kept") else ("w" if update.get("weight", 1.0) < 1.0 else "y")
 
 
 def _row(m: Mapping) -> dict:
@@ -428,7 +435,8 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
                              "pedal_moved": m["pedal_moved"]})
         if adapt:
             rep = state.update(key, obs, m["_lag"])
-            row["update"] = {"accepted": rep.accepted, "reason": rep.reason, "kept": list(rep.kept)}
+            row["update"] = {"accepted": rep.accepted, "reason": rep.reason, "kept": list(rep.kept),
+                             "weight": rep.weight}
             row["cell"] = {k: v for k, v in vars(rep.after).items()}
         if keep_runs:
             row["_run"], row["_estimator"] = m["_run"], m["_estimator"]

@@ -98,6 +98,9 @@ HEAT_TARGET = 0.80
 EQUAL_DURATION = 0.10
 """Relative difference of the speed-phase durations within which the two are compared."""
 
+EQUAL_DURATION_ATTEMPTS = 2
+"""How often :func:`equal_duration_run` asks the MIMO MPC again for the PID's speed phase."""
+
 
 @dataclass(frozen=True)
 class Point:
@@ -156,6 +159,12 @@ TRAJECTORY_BOX: Mapping[str, tuple[float, float]] = {"trajectory_handover_time":
                                                      "trajectory_exponent": (2.0, 10.0)}
 """Added to the ``mimo_mpc`` box in a POUS (the planned path's handover time [s] and slip-profile exponent, as in
 the 3 -> 4's search, :data:`bondshift.experiments.MIMO_BOUNDS`)."""
+
+HANDOVER_BOX: Mapping[str, tuple[float, float]] = {
+    "trajectory_handover_time": TRAJECTORY_BOX["trajectory_handover_time"]}
+"""Added to the ``mimo_mpc`` box in a PODS: the kick-down path's handover time [s] (:mod:`shift_control.kickdown`; the
+path has no slip-profile exponent).  With it fixed at the type's 0.07 s the 6 -> 5's peak at 2500 rpm / 120 N m, at
+the handover, was 0.76 x the PID's; 0.12 / 0.2 s by hand: 0.68 / 0.59 x there, 0.82 / 0.72 x at 2000 rpm / 200 N m."""
 
 PAIR_TUNINGS: Mapping[ShiftType, tuple[tuple[str, str], ...]] = {
     ShiftType.POUS: (("1", "2"), ("2", "3"), ("4", "5"), ("5", "6"), ("6", "7")),
@@ -228,22 +237,27 @@ def type_records(shift_type: ShiftType | str) -> list[dict]:
 # ============================================================================== tuning
 def type_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
     """The box of :func:`tune_type`: :data:`SEARCH_BOXES`; in a PFDS :data:`FILL_BOX`, and :data:`LANDING_BOX` for
-    ``mpc``."""
+    ``mpc``; :data:`HANDOVER_BOX` for ``mimo_mpc`` in a PODS."""
     box = dict(SEARCH_BOXES[controller])
-    if ShiftType(shift_type) is ShiftType.PFDS:
+    t = ShiftType(shift_type)
+    if t is ShiftType.PFDS:
         box.update(FILL_BOX)
         if controller == "mpc":
             box.update(LANDING_BOX)
+    if controller == "mimo_mpc" and t is ShiftType.PODS:
+        box.update(HANDOVER_BOX)
     return box
 
 
 def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
-    """The box of :func:`tune_pair`: :data:`SEARCH_BOXES`; :data:`TRAJECTORY_BOX` for ``mimo_mpc`` in a POUS,
-    :data:`FILL_BOX` in a PFDS."""
+    """The box of :func:`tune_pair`: :data:`SEARCH_BOXES`; for ``mimo_mpc`` :data:`TRAJECTORY_BOX` in a POUS and
+    :data:`HANDOVER_BOX` in a PODS; :data:`FILL_BOX` in a PFDS."""
     box = dict(SEARCH_BOXES[controller])
     t = ShiftType(shift_type)
     if controller == "mimo_mpc" and t is ShiftType.POUS:
         box.update(TRAJECTORY_BOX)
+    if controller == "mimo_mpc" and t is ShiftType.PODS:
+        box.update(HANDOVER_BOX)
     if t is ShiftType.PFDS:
         box.update(FILL_BOX)
     return box
@@ -534,14 +548,14 @@ def gearbox_cases(gearbox: str = "zf-8hp70") -> list[tuple[str, str, ShiftType]]
     return ups + downs
 
 
-def _metrics(controller: str, scenario: ShiftScenario) -> dict:
+def _metrics(controller: str, scenario: ShiftScenario, duration: float = TARGET) -> dict:
     from .experiments import evaluate
 
     try:
-        m = evaluate(controller, scenario, TARGET)
+        m = evaluate(controller, scenario, duration)
     except Exception as exc:  # a failure is a result of the table
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"}
-    return {"completed": bool(m["oncoming_locked"] and m["offgoing_released"]),
+    return {"completed": bool(m["oncoming_locked"] and m["offgoing_released"]), "asked_s": float(duration),
             "speed_phase_s": float(m["speed_phase_s"]), "target_s": float(m["cost_target_s"]),
             "peak_jerk_mps3": float(m["peak_jerk_mps3"]), "clutch_energy_J": float(m["clutch_energy_J"]),
             "constraint_violations": int(m["constraint_violations"]), "solver_failures": int(m["solver_failures"]),
@@ -581,9 +595,44 @@ def verdict(row: Mapping) -> tuple[bool, str]:
     return (not why), ", ".join(why)
 
 
+def _equal(mpc: Mapping, pid: Mapping) -> bool:
+    return abs(mpc["speed_phase_s"] / pid["speed_phase_s"] - 1.0) <= EQUAL_DURATION + 1e-9
+
+
+def equal_duration_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, attempts: int = EQUAL_DURATION_ATTEMPTS
+                       ) -> dict | None:
+    r"""The MIMO MPC asked for the PID's speed phase, where the two differed by more than :data:`EQUAL_DURATION`.
+
+    The issue compares the two *at equal speed-phase duration*; the PID lands up to 15 % off the
+    0.4 s both were asked for (the ZF 8HP's POUS: 0.34 s), the MIMO MPC on it.  The MIMO MPC is
+    asked again, for :math:`T_{asked} = T_{asked,0}\,T_{PID}/T_{MPC}` (a secant step on the last
+    run, at most ``attempts`` times) until its speed phase is within :data:`EQUAL_DURATION` of
+    the PID's; the PID's run is not touched.  Returns that run's metrics (``asked_s`` says what it
+    was asked for), or None when none got there (a downshift whose profile is stretched to what its
+    input torque can do does not move with the request; a failed run).
+    """
+    last = mpc
+    for _ in range(attempts):
+        asked = last["asked_s"] * pid["speed_phase_s"] / last["speed_phase_s"]
+        again = _metrics("mimo_mpc", scenario, asked)
+        if "error" in again or not _good(again):
+            return None
+        if _equal(again, pid):
+            return again
+        if abs(again["speed_phase_s"] - last["speed_phase_s"]) < 1e-9:  # the request does not move it
+            return None
+        last = again
+    return None
+
+
 def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, gearbox: str = "",
              controllers: Sequence[str] = CONTROLLERS) -> dict:
-    """One case: each controller's metrics, the MIMO/PID ratios, the verdict and the ramp check."""
+    """One case: each controller's metrics, the MIMO/PID ratios, the verdict and the ramp check.
+
+    Where the MIMO MPC's and the PID's speed phases differ by more than :data:`EQUAL_DURATION`, the MIMO MPC
+    is asked again for the PID's (:func:`equal_duration_run`): the row compares that run, and keeps the first
+    one as ``mimo_mpc_at_target``.
+    """
     sc = scenario_of(from_gear, to_gear, point, gearbox)
     row = {"shift": f"{from_gear}->{to_gear}", "type": ShiftType(shift_type).value, "point": point.label(),
            "gearbox": gearbox or "seven-speed"}
@@ -591,8 +640,13 @@ def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, 
         row[c] = _metrics(c, sc)
     pid, mpc = row.get("pid", {}), row.get("mimo_mpc", {})
     if pid and mpc and "error" not in pid and "error" not in mpc:
+        if _good(mpc) and pid["completed"] and not _equal(mpc, pid):
+            again = equal_duration_run(sc, pid, mpc)
+            if again is not None:
+                row["mimo_mpc_at_target"], row["mimo_mpc"] = mpc, again
+                mpc = again
         row["duration_ratio"] = mpc["speed_phase_s"] / pid["speed_phase_s"]
-        row["equal_duration"] = abs(row["duration_ratio"] - 1.0) <= EQUAL_DURATION + 1e-9
+        row["equal_duration"] = _equal(mpc, pid)
         row["jerk_ratio"] = mpc["peak_jerk_mps3"] / pid["peak_jerk_mps3"]
         row["heat_ratio"] = mpc["clutch_energy_J"] / pid["clutch_energy_J"]
         row["met"], row["why"] = verdict(row)
@@ -650,6 +704,8 @@ def _cell(m: Mapping) -> str:
         flags += f" f{m['solver_failures']}"
     if m.get("landing_replans"):
         flags += " RL"
+    if abs(m.get("asked_s", TARGET) - TARGET) > 1e-9:
+        flags += f" EQ {m['asked_s']:.2f}"
     return (f"{m['speed_phase_s']:.2f} / {m['peak_jerk_mps3']:.1f} / {m['clutch_energy_J'] / 1e3:.2f}{flags}")
 
 
@@ -729,7 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         s = summary(rows)
         print(f"\n{name}: cells are speed phase [s] / peak jerk [m/s^3] / clutch heat [kJ]; NC not completed, "
-              "vN violations, TO phase timeout, fN solver failures, RL landing re-planned (overdue)\n")
+              "vN violations, TO phase timeout, fN solver failures, RL landing re-planned (overdue), EQ T asked "
+              "again for the PID's speed phase [s]\n")
         print(format_rows(rows, markdown=args.markdown))
         print(f"\ntarget met in {s['met']} of {s['cases']} cases ({100 * s['share']:.0f} %); MIMO MPC not clean in: "
               f"{'; '.join(s['mimo_not_clean']) or 'none'}; ramp better than a closed loop in: "

@@ -44,9 +44,12 @@ observations, not residuals of the prediction, so that a step of the friction, c
 one shift by the online estimate, teaches no trend), and the gain stored for the next shift is
 :math:`\operatorname{clip}(\mu + \operatorname{clip}(g(\mu_o - \mu), \pm\Delta) + \delta_a,\;
 \mu_{min}, \mu_{max})` with :math:`\delta_a = \delta` when :math:`|\delta| \ge \delta_{min}`
-and 0 else (an estimate's shift-to-shift scatter is not a drift).  An estimate that is not
-converged (its standard deviation above ``max_std``) keeps both estimates (they come from one
-filter) and the rest of the shift is learnt (:attr:`UpdateReport.kept`).  A shift is
+and 0 else (an estimate's shift-to-shift scatter is not a drift).  The two estimates come from
+one filter and are learnt or kept together: converged (standard deviations at most ``max_std``)
+at :math:`g`; weak (up to ``weak_std``) in a power-on shift at :math:`g\,\sigma_c^2/(\sigma_c^2 +
+\sigma_o^2)` (:meth:`AdaptationRules.weak_weight`, :attr:`UpdateReport.weight`); otherwise not
+converged, and both are kept (:attr:`UpdateReport.kept`).  The rest of the shift is learnt in
+either case.  A shift is
 **rejected** (nothing learnt, the reason recorded) when it was disturbed (a pedal change: the
 caller's flag) or when a converged estimate is an outlier:
 :math:`|x_o - x| > k\,\sqrt{\sigma_o^2 + \sigma_c^2}` with the cell's own uncertainty
@@ -162,8 +165,18 @@ class AdaptationRules:
     bounds
         ``(low, high)`` per quantity; a file value outside them is refused.
     max_std
-        An estimate with a larger standard deviation is not converged: both estimates are kept (the
-        rest of the shift is learnt).
+        An estimate with at most this standard deviation is converged: both are learnt at the gain
+        :math:`g`.
+    weak_std
+        An estimate with a standard deviation above ``max_std`` and at most ``weak_std`` is weak: both
+        are learnt together at the gain :math:`g\\,\\sigma_c^2 / (\\sigma_c^2 + \\sigma_o^2)`
+        (:meth:`weak_weight`) where the shift tells them apart
+        (:attr:`~shift_control.estimation.ShiftObservation.separable`: power-on); above it, or in a
+        power-off shift, an estimate is not converged and both are kept (the rest of the shift is
+        learnt either way).  Measured (experiment 5, 2 rpm of noise): the 4 -> 3 kick-down under
+        friction +20 % estimates 1.14 with a std of 0.09 and, keeping it, ran every shift at 2.90 x
+        nominal with 10 violation samples; the coast shifts' weak estimates, learnt, took five rows of
+        the 4 -> 5 PFUS and 3 -> 2 PFDS from met to missed.
     outlier_sigma, prior_std, floor_std
         :math:`k`, :math:`\\sigma_0`, :math:`\\sigma_{floor}` of the outlier test.
     flare_rpm
@@ -197,6 +210,7 @@ class AdaptationRules:
         "fill_offset_s": (-0.06, 0.06), "handover_offset_s": (-0.03, 0.05), "time_constant_s": (0.01, 0.2),
         "friction_trend": (-0.03, 0.03), "friction_last": (0.5, 1.6)})
     max_std: float = 0.08
+    weak_std: float = 0.2
     outlier_sigma: float = 4.0
     prior_std: float = 0.2
     floor_std: float = 0.03
@@ -225,6 +239,9 @@ class AdaptationRules:
         for name in ("gain", "fill_gain", "lag_gain", "trend_gain"):
             if not 0 < getattr(self, name) <= 1:
                 raise AdaptationError(f"adaptation rule {name} must be in (0, 1], found {getattr(self, name)!r}")
+        if self.weak_std < self.max_std:
+            raise AdaptationError(f"adaptation rule weak_std ({self.weak_std!r}) must not be below max_std "
+                                  f"({self.max_std!r})")
         missing = set(_QUANTITIES) - set(self.bounds)
         if missing:
             raise AdaptationError(f"adaptation rule bounds has no entry for {sorted(missing)}")
@@ -237,6 +254,15 @@ class AdaptationRules:
         """:math:`\\sigma_c` of a cell after ``shifts`` accepted shifts."""
         return max(self.floor_std, self.prior_std / math.sqrt(1.0 + shifts))
 
+    def weak_weight(self, std: float, shifts: int) -> float:
+        """The factor on :math:`g` for an estimate of standard deviation ``std``: 1 when converged (``std <=
+        max_std``), else the Kalman weight :math:`\\sigma_c^2 / (\\sigma_c^2 + \\sigma_o^2)` of the cell's
+        uncertainty after ``shifts`` against the estimate's."""
+        if std <= self.max_std:
+            return 1.0
+        c = self.cell_std(shifts)
+        return c * c / (c * c + std * std)
+
     def lag_std(self, shifts: int) -> float:
         """:math:`\\sigma_{c,\\tau}` [s] of a cell's time constant after ``shifts`` accepted shifts."""
         return max(self.lag_floor_std, self.lag_prior_std / math.sqrt(1.0 + shifts))
@@ -244,8 +270,9 @@ class AdaptationRules:
 
 @dataclass(frozen=True)
 class UpdateReport:
-    """The outcome of one update: ``accepted``, the ``reason`` when not (or what was ``kept``), the cell ``before`` and
-    ``after``; ``kept`` names the estimates an accepted shift did not learn (not converged)."""
+    """The outcome of one update: ``accepted``, the ``reason`` when not (or what was ``kept`` or weak), the cell
+    ``before`` and ``after``; ``kept`` names the estimates an accepted shift did not learn (not converged), ``weight``
+    the factor its estimates were learnt with (below 1: weak, :meth:`AdaptationRules.weak_weight`)."""
 
     cell: str
     accepted: bool
@@ -253,6 +280,7 @@ class UpdateReport:
     before: CellState
     after: CellState
     kept: tuple[str, ...] = ()
+    weight: float = 1.0
 
 
 def _step(x: float, target: float, gain: float, limit: float, bounds: tuple[float, float]) -> float:
@@ -286,12 +314,15 @@ class AdaptationState:
         """Learn from one shift's observation (bounded steps; disturbed or outlier shifts rejected).
 
         ``lag`` is the actuator time constant the shift identified (None: not measured, kept).
-        When an estimate did not converge, both estimates are kept and the rest of the shift is
-        learnt (the measured kiss point, the flare, the time constant): the two come from one
-        filter, and in a coast shift friction and engine drag are not separable within the shift,
-        so one held at its old value would make the other absorb its error, while the fill and the
-        handover are measured as in any other shift.  Only a shift whose estimates both converged
-        counts in ``shifts`` (the cell's uncertainty of them, :meth:`AdaptationRules.cell_std`).
+        The two estimates come from one filter and are learnt or kept together (in a coast shift
+        friction and engine drag act alike on the input, so one held at its old value would make
+        the other absorb its error): converged ones at the gain :math:`g`, weak ones (a standard
+        deviation between ``max_std`` and ``weak_std``, in a power-on shift) at :math:`g` times the
+        Kalman weight :meth:`AdaptationRules.weak_weight` of the larger one, without a step of the
+        friction trend; when one did not converge both are kept.  The rest of the shift (the measured kiss point,
+        the flare, the time constant) is learnt in every accepted shift.  Only a shift whose
+        estimates both converged counts in ``shifts`` (the cell's uncertainty of them,
+        :meth:`AdaptationRules.cell_std`).
         """
         if not isinstance(obs, ShiftObservation):
             raise AdaptationError(f"observation must be a ShiftObservation, found {type(obs).__name__}")
@@ -305,9 +336,11 @@ class AdaptationState:
             self.cells[key] = after
             return UpdateReport(key, False, refusal, before, after)
         b, new = r.bounds, {}
+        weight = 1.0 if unconverged else r.weak_weight(max(obs.torque_bias_std, obs.friction_gain_std), before.shifts)
         if not unconverged:  # one filter gave both: learnt together (one held, the other absorbs its error)
-            new["torque_bias"] = _step(before.torque_bias, obs.torque_bias, r.gain, r.max_step, b["torque_bias"])
-            new.update(self._friction(before, obs.friction_gain))
+            new["torque_bias"] = _step(before.torque_bias, obs.torque_bias, weight * r.gain, r.max_step,
+                                       b["torque_bias"])
+            new.update(self._friction(before, obs.friction_gain, weight))
         off, hand = before.offgoing_gain, before.handover_offset_s
         if obs.flare_rpm > r.flare_rpm:
             off = max(b["offgoing_gain"][0], off * (1.0 - r.offgoing_step))
@@ -324,25 +357,37 @@ class AdaptationState:
             fill = _step(fill, obs.fill_delay_s, r.fill_gain, r.fill_step, b["fill_offset_s"])
         new["fill_offset_s"] = fill
         new["time_constant_s"] = self._lag_step(before, lag) if self._lag_usable(lag) else before.time_constant_s
-        after = replace(before, **new, shifts=before.shifts + (0 if unconverged else 1))
+        converged = not unconverged and weight == 1.0
+        after = replace(before, **new, shifts=before.shifts + (1 if converged else 0))
         self.cells[key] = after
         kept = ("torque_bias", "friction_gain") if unconverged else ()
-        reason = "; ".join(unconverged.values()) + ": torque_bias and friction_gain kept" if unconverged else ""
-        return UpdateReport(key, True, reason, before, after, kept)
+        if unconverged:
+            reason = "; ".join(unconverged.values()) + ": torque_bias and friction_gain kept"
+        elif not converged:
+            reason = f"weak estimates ({self._weak_text(obs)}): learnt at weight {weight:.2f}"
+        else:
+            reason = ""
+        return UpdateReport(key, True, reason, before, after, kept, weight)
 
-    def _friction(self, cell: CellState, observed: float) -> dict[str, float]:
-        """The friction gain for the next shift: level step plus the drift's trend (module docstring)."""
+    def _weak_text(self, obs: ShiftObservation) -> str:
+        return ", ".join(f"{name} std {std:.3f}" for name, _, std in self._estimates(obs) if std > self.rules.max_std)
+
+    def _friction(self, cell: CellState, observed: float, weight: float = 1.0) -> dict[str, float]:
+        """The friction gain for the next shift: level step (the gain times ``weight``) plus the drift's trend
+        (module docstring); a weak observation (``weight`` < 1) moves the level only, not the trend's record."""
         r, b = self.rules, self.rules.bounds
         lo, hi = b["friction_trend"]
-        trend = cell.friction_trend
-        if cell.shifts >= 1:  # an increment needs a previous observation
-            trend = max(lo, min(hi, trend + r.trend_gain * (observed - cell.friction_last - trend)))
-        level = _step(cell.friction_gain, observed, r.gain, r.max_step, b["friction_gain"])
+        trend, last = cell.friction_trend, cell.friction_last
+        if weight == 1.0:
+            if cell.shifts >= 1:  # an increment needs a previous observation
+                trend = max(lo, min(hi, trend + r.trend_gain * (observed - cell.friction_last - trend)))
+            last = observed
+        level = _step(cell.friction_gain, observed, weight * r.gain, r.max_step, b["friction_gain"])
         applied = trend if abs(trend) >= r.trend_min else 0.0
         mu_lo, mu_hi = b["friction_gain"]
         last_lo, last_hi = b["friction_last"]
         return {"friction_gain": max(mu_lo, min(mu_hi, level + applied)), "friction_trend": trend,
-                "friction_last": max(last_lo, min(last_hi, observed))}
+                "friction_last": max(last_lo, min(last_hi, last))}
 
     @staticmethod
     def _estimates(obs: ShiftObservation) -> tuple[tuple[str, float, float], ...]:
@@ -350,13 +395,18 @@ class AdaptationState:
                 ("friction_gain", obs.friction_gain, obs.friction_gain_std))
 
     def _unconverged(self, obs: ShiftObservation) -> dict[str, str]:
-        """The estimates of ``obs`` that did not converge (name -> why): not finite, or their std above ``max_std``."""
+        """The estimates of ``obs`` that did not converge (name -> why): not finite, their std above ``weak_std``, or
+        above ``max_std`` in a shift that does not tell them apart (``obs.separable``: a power-off shift)."""
         out = {}
+        r = self.rules
         for name, value, std in self._estimates(obs):
             if not (math.isfinite(value) and math.isfinite(std)):
                 out[name] = f"{name} estimate not finite"
-            elif std > self.rules.max_std:
-                out[name] = f"{name} estimate not converged (std {std:.3f} > {self.rules.max_std:g})"
+            elif std > r.weak_std:
+                out[name] = f"{name} estimate not converged (std {std:.3f} > {r.weak_std:g})"
+            elif std > r.max_std and not obs.separable:
+                out[name] = (f"{name} estimate not converged (std {std:.3f} > {r.max_std:g}, and a power-off shift "
+                             "does not tell the engine's drag from the clutch's friction)")
         return out
 
     def _refusal(self, cell: CellState, obs: ShiftObservation, unconverged: Mapping[str, str]) -> str:

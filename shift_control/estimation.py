@@ -418,6 +418,11 @@ class ShiftObservation:
         The phases ran to ``DONE`` without a timeout.
     disturbed
         The caller's flag that the shift was disturbed (a pedal change): never learnt from.
+    separable
+        Whether one shift tells the two estimates apart when they are weak: in a power-on shift
+        (:attr:`EstimatorModel.power_on`) the engine drives the input and the acting clutch brakes
+        it; in a power-off shift the engine's drag and the clutch act alike on the input, and a weak
+        pair is kept (:meth:`shift_control.adaptation.AdaptationState.update`).
     """
 
     torque_bias: float
@@ -429,6 +434,7 @@ class ShiftObservation:
     flare_rpm: float
     completed: bool
     disturbed: bool = False
+    separable: bool = True
 
 
 class EstimatingController:
@@ -599,4 +605,5 @@ class EstimatingController:
         return ShiftObservation(torque_bias=est.beta, friction_gain=est.mu, torque_bias_std=sb, friction_gain_std=sm,
                                 fill_delay_s=float(fill), torque_phase_s=float(tp), flare_rpm=float(self._flare),
                                 completed=bool(done),
-                                disturbed=bool(disturbed) or self.pedal_moved > self.pedal_tolerance)
+                                disturbed=bool(disturbed) or self.pedal_moved > self.pedal_tolerance,
+                                separable=bool(est.model.power_on))

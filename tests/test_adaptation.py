@@ -59,7 +59,7 @@ def test_an_unconverged_estimate_is_kept_and_the_rest_of_the_shift_learnt():
     st = AdaptationState("seven-speed")
     r = st.update(KEY, _obs(std=0.3, beta=0.7, mu=0.7, fill=0.05, flare=100))
     assert r.accepted and r.kept == ("torque_bias", "friction_gain")
-    assert "friction_gain estimate not converged (std 0.300 > 0.08)" in r.reason and r.reason.endswith("kept")
+    assert "friction_gain estimate not converged (std 0.300 > 0.2)" in r.reason and r.reason.endswith("kept")
     c = r.after
     assert (c.torque_bias, c.friction_gain, c.friction_trend) == (1.0, 1.0, 0.0)  # kept
     assert c.fill_offset_s == pytest.approx(0.02) and c.offgoing_gain < 1.0 and c.handover_offset_s > 0
@@ -71,6 +71,42 @@ def test_an_unconverged_estimate_is_kept_and_the_rest_of_the_shift_learnt():
     assert (r.after.torque_bias, r.after.friction_gain, r.after.shifts) == (1.0, 1.0, 0)
     r = st.update(KEY, _obs(beta=0.9, mu=0.9))
     assert r.accepted and not r.kept and r.reason == "" and r.after.shifts == 1
+
+
+def test_weak_estimates_are_learnt_together_at_the_kalman_weight():
+    # a PODS under 2 rpm of speed noise: the friction gain's std 0.09-0.14 after one shift, its value in the right
+    # direction (1.14 for a true 1.2): learnt at sigma_c^2 / (sigma_c^2 + sigma_o^2) of the gain, the trend untouched
+    rules = AdaptationRules()
+    st = AdaptationState("seven-speed")
+    weak = ShiftObservation(**{**vars(_obs(beta=0.9, mu=1.1)), "friction_gain_std": 0.12})
+    r = st.update(KEY, weak)
+    w = 0.2**2 / (0.2**2 + 0.12**2)
+    assert r.accepted and not r.kept and r.weight == pytest.approx(w)
+    assert r.reason == f"weak estimates (friction_gain std 0.120): learnt at weight {w:.2f}"
+    assert r.after.friction_gain == pytest.approx(1.0 + rules.gain * w * 0.1)
+    assert r.after.torque_bias == pytest.approx(1.0 - rules.gain * w * 0.1)  # the larger std weights both
+    assert (r.after.shifts, r.after.friction_trend, r.after.friction_last) == (0, 0.0, 1.0)
+    assert rules.weak_weight(0.05, 0) == 1.0 and rules.weak_weight(0.2, 10) < rules.weak_weight(0.2, 0)
+    for _ in range(3):
+        st.update(KEY, _obs(beta=0.9, mu=1.1))
+    jump = ShiftObservation(**{**vars(_obs(beta=0.9, mu=0.3)), "friction_gain_std": 0.12})
+    r = st.update(KEY, jump)  # a weak estimate is still tested for outliers, with its own spread
+    assert not r.accepted and "outlier: friction_gain 0.300" in r.reason
+
+
+def test_weak_estimates_of_a_power_off_shift_are_kept():
+    st = AdaptationState("seven-speed")
+    coast = ShiftObservation(**{**vars(_obs(beta=0.9, mu=1.1, fill=0.05)), "friction_gain_std": 0.12,
+                                "separable": False})
+    r = st.update(KEY, coast)
+    assert r.accepted and r.kept == ("torque_bias", "friction_gain") and r.weight == 1.0
+    assert "a power-off shift does not tell the engine's drag from the clutch's friction" in r.reason
+    assert (r.after.torque_bias, r.after.friction_gain) == (1.0, 1.0) and r.after.fill_offset_s > 0.0
+
+
+def test_weak_std_below_max_std_is_refused():
+    with pytest.raises(AdaptationError, match=r"weak_std \(0.05\) must not be below max_std \(0.08\)"):
+        AdaptationRules(weak_std=0.05)
 
 
 def test_file_round_trip_is_atomic_and_complete(tmp_path):

@@ -112,6 +112,23 @@ def test_the_fill_level_is_searched_in_a_pfds_from_the_shared_20_nm(controller):
     assert R._start(controller, R.type_box(controller, "PFDS"), base)["fill_request"] == 20.0
 
 
+@pytest.mark.parametrize("shift_type", ["PODS", "POUS", "PFDS", "PFUS"])
+def test_the_kickdown_handover_is_searched_only_in_a_mimo_pods_and_starts_at_its_tuning(shift_type):
+    from shift_control.tunings import default_tuning
+
+    in_pods = shift_type == "PODS"
+    key = "trajectory_handover_time"
+    for box in (R.pair_box, R.type_box):
+        in_pous_pair = box is R.pair_box and shift_type == "POUS"  # with the slip exponent (TRAJECTORY_BOX)
+        assert (key in box("mimo_mpc", shift_type)) is (in_pods or in_pous_pair)
+        assert key not in box("pid", shift_type)
+    if in_pods:
+        assert R.pair_box("mimo_mpc", "PODS")[key] == R.TRAJECTORY_BOX[key]
+        base = default_tuning("mimo_mpc", "PODS")
+        x0 = R._start("mimo_mpc", R.pair_box("mimo_mpc", "PODS"), base)
+        assert x0["trajectory_handover_time"] == base.values["trajectory_handover_time"]
+
+
 def test_a_pfus_speed_phase_starts_without_the_fill_drag():
     # the oncoming clutch filled at 20 N m carried 7.5 N m at the start of the 5 -> 6's speed phase (the
     # offgoing clutch slipped with that step); filled at the kiss level it stays at its 2 N m

@@ -1,0 +1,117 @@
+"""Experiment 6's table logic (:mod:`bondshift.results`): the verdict and the equal-duration run.
+
+The simulations are replaced by fakes whose speed phase is a known function of the duration asked
+(so the secant steps and the verdict can be checked exactly); one real case checks that the table
+asks the MIMO MPC again where the PID lands off the 0.4 s both were asked for.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from bondshift import results as R  # noqa: N812 (the module under test, short)
+from shift_control.phases import ShiftType
+
+
+def _m(T, jerk=1.0, heat=1000.0, asked=R.TARGET, **kw):
+    out = {"completed": True, "asked_s": asked, "speed_phase_s": T, "target_s": asked, "peak_jerk_mps3": jerk,
+           "clutch_energy_J": heat, "constraint_violations": 0, "solver_failures": 0, "phase_timeouts": 0,
+           "landing_replans": 0}
+    out.update(kw)
+    return out
+
+
+def _row(pid, mpc):
+    row = {"pid": pid, "mimo_mpc": mpc, "duration_ratio": mpc["speed_phase_s"] / pid["speed_phase_s"],
+           "jerk_ratio": mpc["peak_jerk_mps3"] / pid["peak_jerk_mps3"],
+           "heat_ratio": mpc["clutch_energy_J"] / pid["clutch_energy_J"]}
+    row["equal_duration"] = abs(row["duration_ratio"] - 1.0) <= R.EQUAL_DURATION
+    return row
+
+
+@pytest.mark.parametrize(("mpc", "met", "why"), [
+    (_m(0.40, jerk=0.6, heat=700.0), True, ""),
+    (_m(0.40, jerk=0.75, heat=700.0), False, "jerk 0.75 x"),
+    (_m(0.40, jerk=0.6, heat=850.0), False, "heat 0.85 x"),
+    (_m(0.46, jerk=0.6, heat=700.0), False, "speed phases differ 1.15 x"),
+    (_m(0.40, jerk=0.1, heat=100.0, constraint_violations=3), False, "MIMO MPC violations (3)"),
+    (_m(0.40, jerk=0.1, heat=100.0, completed=False), False, "MIMO MPC did not complete"),
+    ({"error": "KickDownError: no flare"}, False, "MIMO MPC error: KickDownError"),
+])
+def test_verdict_names_what_missed(mpc, met, why):
+    pid = _m(0.40)
+    row = _row(pid, mpc) if "error" not in mpc else {"pid": pid, "mimo_mpc": mpc}
+    got_met, got_why = R.verdict(row)
+    assert got_met is met
+    assert got_why.startswith(why)
+
+
+def _fake_metrics(law):
+    """A ``_metrics`` whose MIMO MPC lands at ``law(asked)`` [s]; records what it was asked."""
+    asked = []
+
+    def fake(controller, scenario, duration=R.TARGET):
+        assert controller == "mimo_mpc"
+        asked.append(duration)
+        return _m(law(duration), jerk=0.5, heat=600.0, asked=duration)
+
+    return fake, asked
+
+
+def test_equal_duration_run_asks_for_the_pid_s_speed_phase(monkeypatch):
+    fake, asked = _fake_metrics(lambda d: 0.9 * d + 0.04)  # lands 0.40 s when asked 0.40 s
+    monkeypatch.setattr(R, "_metrics", fake)
+    pid, mpc = _m(0.34), _m(0.40)
+    again = R.equal_duration_run(None, pid, mpc)
+    assert again is not None
+    assert asked[0] == pytest.approx(0.40 * 0.34 / 0.40)
+    assert abs(again["speed_phase_s"] / 0.34 - 1.0) <= R.EQUAL_DURATION
+    assert again["asked_s"] == asked[-1]
+
+
+def test_equal_duration_run_takes_secant_steps_until_within_tolerance(monkeypatch):
+    fake, asked = _fake_metrics(lambda d: 0.2 + 0.5 * d)  # a weak response: one step is not enough
+    monkeypatch.setattr(R, "_metrics", fake)
+    pid, mpc = _m(0.30), _m(0.40)
+    again = R.equal_duration_run(None, pid, mpc, attempts=4)
+    assert again is not None and len(asked) >= 2
+    assert abs(again["speed_phase_s"] / 0.30 - 1.0) <= R.EQUAL_DURATION
+
+
+@pytest.mark.parametrize(("law", "extra"), [
+    (lambda d: 0.85, {}),  # a stretched profile: the request does not move the speed phase
+    (lambda d: 0.9 * d + 0.04, {"constraint_violations": 2}),  # the shorter run violates a constraint
+])
+def test_equal_duration_run_gives_up_without_a_clean_equal_run(monkeypatch, law, extra):
+    def fake(controller, scenario, duration=R.TARGET):
+        return _m(law(duration), asked=duration, **extra)
+
+    monkeypatch.setattr(R, "_metrics", fake)
+    assert R.equal_duration_run(None, _m(0.69), _m(0.85)) is None
+
+
+def test_case_row_keeps_the_first_run_and_compares_the_equal_one(monkeypatch):
+    def fake(controller, scenario, duration=R.TARGET):
+        if controller == "pid":
+            return _m(0.34, jerk=10.0, heat=3000.0)
+        if controller == "ramp":
+            return _m(0.38, jerk=20.0, heat=3500.0)
+        return _m(duration * 0.97 + 0.002, jerk=2.0, heat=2000.0 * duration / 0.4, asked=duration)
+
+    monkeypatch.setattr(R, "_metrics", fake)
+    monkeypatch.setattr(R, "scenario_of", lambda *a, **k: None)
+    row = R.case_row("1", "2", ShiftType.POUS, R.POINTS[ShiftType.POUS][1])
+    assert row["mimo_mpc_at_target"]["asked_s"] == R.TARGET
+    assert row["mimo_mpc"]["asked_s"] < R.TARGET
+    assert row["equal_duration"] and row["met"]
+    assert " EQ 0.3" in R._cell(row["mimo_mpc"])
+
+
+def test_the_8hp_1_2_at_150_nm_is_compared_at_the_pid_s_duration():
+    """The PID lands at 0.34 s of the 0.40 s asked; the MIMO MPC, asked again, within 10 % of it."""
+    row = R.case_row("1", "2", ShiftType.POUS, R.POINTS[ShiftType.POUS][1], "zf-8hp70")
+    assert row["pid"]["speed_phase_s"] < 0.36
+    assert row["mimo_mpc_at_target"]["speed_phase_s"] > 1.1 * row["pid"]["speed_phase_s"]
+    assert row["equal_duration"]
+    assert row["mimo_mpc"]["asked_s"] < R.TARGET
+    assert R._good(row["mimo_mpc"])
