@@ -321,7 +321,7 @@ def _rounded(v: float) -> float:
 
 def _search(controller: str, records: list[dict], base, box: Mapping[str, tuple[float, float]],
             x0: Mapping[str, float], *, gearbox: str, planned: bool, n_screen: int, max_evaluations: int,
-            progress) -> dict:
+            progress, sweep_points: int = 0) -> dict:
     """:func:`shift_control.tuning.log_search` of ``box`` over ``base``'s values on :func:`pair_cost`; see
     :func:`tune_pair` for what it returns."""
     import time
@@ -336,11 +336,12 @@ def _search(controller: str, records: list[dict], base, box: Mapping[str, tuple[
             progress(v, c)
         return c
 
-    res = log_search(cost, box, x0=x0, n_screen=n_screen, max_evaluations=max_evaluations)
+    res = log_search(cost, box, x0=x0, n_screen=n_screen, max_evaluations=max_evaluations, sweep_points=sweep_points)
     values = {**base.values, **{k: _rounded(v) for k, v in res.values.items()}}
     return {"values": values, "cost": pair_cost(controller, records, values, gearbox, planned),
             "search_cost": res.cost, "screen_cost": res.start_cost, "n_evaluations": res.n_evaluations,
-            "n_screen": n_screen, "max_evaluations": max_evaluations, "records": records, "base": base.key,
+            "n_screen": n_screen, "max_evaluations": max_evaluations, "sweep_points": sweep_points,
+            "records": records, "base": base.key,
             "gearbox": gearbox or "seven-speed", "wall_s": time.perf_counter() - t0, "box": dict(box),
             "planned": bool(planned), "start": dict(x0)}
 
@@ -365,12 +366,13 @@ def _start(controller: str, box: Mapping[str, tuple[float, float]], base) -> dic
 
 
 def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = True, n_screen: int = 16,
-              max_evaluations: int = 80, progress=None) -> dict:
+              max_evaluations: int = 80, progress=None, sweep_points: int = 0) -> dict:
     """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its type tuning's procedure.
 
     :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values (``pid.toml``,
     ``mpc.toml``, ``mimo_mpc.toml``, which also give every setting not searched; an ``mpc`` landing exponent starts
-    at the MIMO MPC's trajectory exponent), ``n_screen`` screening points (seed 0), ``max_evaluations`` in all, on
+    at the MIMO MPC's trajectory exponent), ``n_screen`` screening points (seed 0), ``max_evaluations`` in all
+    (then an axis sweep of ``sweep_points`` levels per value, :func:`shift_control.tuning.log_search`'s step 4), on
     :func:`pair_cost` (0.4 s asked, the feasible profile's duration the target, the project's scales) over the
     type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`).  ``planned``: as in
     :func:`pair_cost`.  Returns what :func:`tune_pair` does.
@@ -381,36 +383,49 @@ def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = T
     base = tuning(controller, "default")
     box = type_box(controller, t)
     return _search(controller, type_records(t), base, box, _start(controller, box, base), gearbox="",
-                   planned=planned, n_screen=n_screen, max_evaluations=max_evaluations, progress=progress)
+                   planned=planned, n_screen=n_screen, max_evaluations=max_evaluations, progress=progress,
+                   sweep_points=sweep_points)
 
 
 def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, *, n_screen: int = 16,
-              max_evaluations: int = 80, progress=None, gearbox: str = "", planned: bool = True) -> dict:
+              max_evaluations: int = 80, progress=None, gearbox: str = "", planned: bool = True,
+              sweep_points: int = 0, from_stored: bool = False) -> dict:
     """Tune ``controller`` (``pid`` or ``mimo_mpc``) on one gear pair: the procedure of :func:`tune_type`.
 
     :func:`shift_control.tuning.log_search` over :func:`pair_box` from the values of the type's
     base tuning (:data:`BASE_TUNINGS`, which also gives every setting not searched), ``n_screen``
-    screening points (seed 0), ``max_evaluations`` in all, on :func:`pair_cost` over the pair at
+    screening points (seed 0), ``max_evaluations`` in all (then the axis sweep of ``sweep_points`` levels per value,
+    none by default), on :func:`pair_cost` over the pair at
     both operating points of its type (:func:`pair_records`) of ``gearbox`` (empty: the seven-speed; the base
     tuning is the seven-speed's type tuning there too).  The PID and the MIMO MPC of a pair are tuned by this one
-    procedure on the same scenarios and cost.  ``planned``: as in :func:`pair_cost`.
+    procedure on the same scenarios and cost.  ``planned``: as in :func:`pair_cost`.  ``from_stored``: start from
+    the pair's stored tuning's values instead (a second round; ``start_name`` in the result names it, and a pair
+    without a stored tuning is a ``KeyError``).
 
     Returns
     -------
     dict
         ``values`` (every setting, the searched ones rounded to 3 significant digits), ``cost``
         (of the rounded values, re-measured), ``search_cost``, ``screen_cost``,
-        ``n_evaluations``, ``n_screen``, ``max_evaluations``, ``records``, ``base`` (the base tuning's key),
+        ``n_evaluations``, ``n_screen``, ``max_evaluations``, ``sweep_points``, ``records``, ``base`` (the base
+        tuning's key),
         ``gearbox``, ``wall_s``, ``box`` and ``planned``.
     """
-    from shift_control.tunings import tuning
+    from shift_control.tunings import all_tunings, tuning
 
     t = ShiftType(shift_type)
     base = tuning(controller, BASE_TUNINGS[t][controller])
     box = pair_box(controller, t)
-    return _search(controller, pair_records(from_gear, to_gear, t, gearbox), base, box, _start(controller, box, base),
-                   gearbox=gearbox, planned=planned, n_screen=n_screen, max_evaluations=max_evaluations,
-                   progress=progress)
+    start = base
+    if from_stored:
+        key = f"{controller}-{pair_tuning_name(t, from_gear, to_gear, gearbox)}"
+        if key not in all_tunings():
+            raise KeyError(f"no stored tuning {key} to start from; tune the pair without from_stored first")
+        start = all_tunings()[key]
+    found = _search(controller, pair_records(from_gear, to_gear, t, gearbox), base, box, _start(controller, box, start),
+                    gearbox=gearbox, planned=planned, n_screen=n_screen, max_evaluations=max_evaluations,
+                    progress=progress, sweep_points=sweep_points)
+    return {**found, "start_name": start.key}
 
 
 def choosing_path(tune, *args, **kwargs) -> dict:
@@ -453,9 +468,15 @@ def _search_text(found: Mapping, where: str) -> str:
     start = found.get("start") or {}
     x0 = ", ".join(f"{k.removeprefix('trajectory_')} {v:.3g}" for k, v in start.items())
     x0 = f" ({x0})" if x0 else ""
-    return (f"search: {where}, shift_control.tuning.log_search over {box} (log10) from {found['base']}.toml's "
-            f"values{x0}, {n} points screened (x0 and {n - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
-            f"{found.get('max_evaluations', 80)} evaluations: {found['n_evaluations']}, {found['wall_s']:.0f} s on 2 "
+    levels = found.get("sweep_points", 0)
+    sweep = f" and an axis sweep of {levels} levels per value" if levels else ""
+    origin = found.get("start_name", found["base"])
+    origin = (f"{origin}.toml's values as stored before this search{x0}" if origin != found["base"]
+              else f"{origin}.toml's values{x0}")
+    return (f"search: {where}, shift_control.tuning.log_search over {box} (log10) from {origin}, {n} points "
+            f"screened (x0 and {n - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
+            f"{found.get('max_evaluations', 80)} evaluations{sweep}: {found['n_evaluations']}, {found['wall_s']:.0f} "
+            "s on 2 "
             f"shared cores; best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
             f"significant digits: {found['cost']:.4f}; every other setting {found['base']}.toml's")
 
@@ -497,6 +518,10 @@ def _reproduce_options(found: Mapping, gearbox: str = "seven-speed") -> str:
     out = "" if gearbox == "seven-speed" else f" --gearbox {gearbox}"
     if found.get("n_screen", 16) != 16 or found.get("max_evaluations", 80) != 80:
         out += f" --n-screen {found['n_screen']} --max-evaluations {found['max_evaluations']}"
+    if found.get("sweep_points", 0):
+        out += f" --sweep-points {found['sweep_points']}"
+    if found.get("start_name", found.get("base")) != found.get("base"):
+        out += " --from-stored"
     if "other" in found:
         out += " --choose-path"
     elif not found.get("planned", True):
@@ -755,6 +780,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f"gearbox ({', '.join(GEARBOX_TAGS)}; default the seven-speed)")
     ap.add_argument("--n-screen", type=int, default=16, help="with --tune: points screened (16)")
     ap.add_argument("--max-evaluations", type=int, default=80, help="with --tune: evaluations in all (80)")
+    ap.add_argument("--from-stored", action="store_true", help="with --tune ID TYPE FROM-TO or --retune: start a "
+                    "pair's search from its stored tuning (a second round) instead of the type's")
+    ap.add_argument("--sweep-points", type=int, default=0, help="with --tune or --retune: levels per value of the "
+                    "axis sweep after Nelder-Mead (0: none; shift_control.tuning.log_search step 4)")
     path = ap.add_mutually_exclusive_group()
     path.add_argument("--without-path", action="store_true", help="with --tune mimo_mpc: without its planned path")
     path.add_argument("--choose-path", action="store_true", help="with --tune mimo_mpc: search with and without the "
@@ -768,8 +797,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     if args.tune or args.retune:
         try:
-            jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox) if args.retune
-                    else [_tune_job(args)])
+            jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox, args.sweep_points,
+                                args.from_stored) if args.retune else [_tune_job(args)])
         except (KeyError, ValueError) as exc:
             ap.error(" ".join(str(exc.args[0] if exc.args else exc).split()))  # a KeyError's own text, unquoted
         for job in jobs:
@@ -863,17 +892,19 @@ def _tune_job(args) -> dict:
         pair_records(*pair, kind, args.gearbox)
     return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
             "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
-            "n_screen": args.n_screen, "max_evaluations": args.max_evaluations}
+            "n_screen": args.n_screen, "max_evaluations": args.max_evaluations, "sweep_points": args.sweep_points,
+            "from_stored": args.from_stored}
 
 
-def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str = "") -> list[dict]:
+def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str = "", sweep_points: int = 0,
+                from_stored: bool = False) -> list[dict]:
     """The searches that renew every stored tuning of ``types`` and ``controllers``: each type's, then its pairs'.
 
     A job is ``controller``, ``type``, ``pair`` (None for the type's tuning), ``gearbox``, ``path`` (``"with"``,
     ``"without"`` or ``"choose"``: the MIMO MPC's planned path of a PFUS is chosen by the search,
-    :func:`choosing_path`) and the search's ``n_screen`` and ``max_evaluations``.  Type tunings exist for PFDS,
-    PODS and PFUS of the seven-speed (``pid``, ``mpc``, ``mimo_mpc``); pair tunings of ``pid`` and ``mimo_mpc``
-    for the pairs of :data:`PAIR_TUNINGS` (:data:`GEARBOX_PAIR_TUNINGS` with ``gearbox``).
+    :func:`choosing_path`) and the search's ``n_screen``, ``max_evaluations`` and ``sweep_points``.  Type tunings
+    exist for PFDS, PODS and PFUS of the seven-speed (``pid``, ``mpc``, ``mimo_mpc``); pair tunings of ``pid`` and
+    ``mimo_mpc`` for the pairs of :data:`PAIR_TUNINGS` (:data:`GEARBOX_PAIR_TUNINGS` with ``gearbox``).
 
     Raises
     ------
@@ -888,13 +919,13 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
                 raise ValueError(f"no tunings of {cid!r} to renew; ids: {', '.join(SEARCH_BOXES)}")
             path = "choose" if cid == "mimo_mpc" and t is ShiftType.PFUS else "with"
             job = {"controller": cid, "type": t, "gearbox": gearbox, "path": path, "n_screen": 16,
-                   "max_evaluations": 80}
+                   "max_evaluations": 80, "sweep_points": sweep_points}
             if not gearbox and t in TUNING_SCENARIOS:
                 jobs.append({**job, "pair": None})
             if cid == "mpc":
                 continue
             pairs = GEARBOX_PAIR_TUNINGS[gearbox][t] if gearbox else PAIR_TUNINGS[t]
-            jobs += [{**job, "pair": tuple(p)} for p in pairs]
+            jobs += [{**job, "pair": tuple(p), "from_stored": from_stored} for p in pairs]
     return sorted(jobs, key=lambda j: j["pair"] is not None)  # the types first: the pairs start from them
 
 
@@ -925,11 +956,13 @@ def _run_tune_job(job: Mapping, write: str | None) -> dict:
     from pathlib import Path
 
     cid, t, pair, gb = job["controller"], job["type"], job["pair"], job["gearbox"]
-    kw = {"n_screen": job["n_screen"], "max_evaluations": job["max_evaluations"]}
+    kw = {"n_screen": job["n_screen"], "max_evaluations": job["max_evaluations"],
+          "sweep_points": job.get("sweep_points", 0)}
     if pair is None:
         tune, args = tune_type, (cid, t)
     else:
-        tune, args, kw = tune_pair, (cid, t, *pair), {**kw, "gearbox": gb}
+        tune, args = tune_pair, (cid, t, *pair)
+        kw = {**kw, "gearbox": gb, "from_stored": job.get("from_stored", False)}
     found = (choosing_path(tune, *args, **kw) if job["path"] == "choose"
              else tune(*args, planned=job["path"] == "with", **kw))
     what = f"{cid} {t.value}" + (f" {pair[0]}->{pair[1]}" if pair else "") + (f" of {gb}" if gb else "")

@@ -4,7 +4,10 @@ Signal chain of one shift element (all per :meth:`HydraulicActuator.step`, fixed
 step ``dt``):
 
 1. **Request** :math:`T_{req}` [N m], clipped to :math:`[0, T_{max}]` (negative requests
-   mean "open"; NaN is an error).
+   mean "open"; NaN is an error).  A request at or below :data:`RELEASE_REQUEST` (1 uN m)
+   is a release: a controller's zero arrives as floating-point round-off (1e-16 .. 1e-9
+   N m from a QP at its bound), and that must not decide between holding the chamber at
+   the kiss pressure (any positive request) and draining it (zero).
 2. **Dead time** :math:`T_d` (valve and TCU cycle): a delay line of the requests, read by
    linear interpolation between stored samples (exact when ``dt`` divides :math:`T_d`).
 3. **Fill** to the kiss point: the first non-zero (delayed) request starts filling the
@@ -42,6 +45,7 @@ from .parameters import ClutchPack
 
 __all__ = [
     "DEFAULT_ACTUATOR",
+    "RELEASE_REQUEST",
     "ActuatorError",
     "ActuatorInputError",
     "ActuatorParameterError",
@@ -55,6 +59,12 @@ __all__ = [
 
 _TIME_EPS = 1e-9
 """Tolerance [s] on time comparisons (delay-line sample times, fill completion)."""
+
+RELEASE_REQUEST = 1e-6
+"""Largest request [N m] read as a release (zero).  A million times the round-off a controller's
+zero carries (a QP's solution at its lower bound: 1e-15 N m seen) and a million times below the
+smallest intended hold request (a fill request of 2 N m and up), so that the choice between
+holding at the kiss pressure and draining never hangs on the last bits of a float."""
 
 
 class ActuatorError(ValueError):
@@ -340,7 +350,9 @@ class HydraulicActuator:
             raise ActuatorInputError("request_torque", f"must be a number [N m], found {request_torque!r}") from None
         if math.isnan(u):
             raise ActuatorInputError("request_torque", "is NaN")
-        return min(max(u, 0.0), self.max_capacity)
+        if u <= RELEASE_REQUEST:
+            return 0.0
+        return min(u, self.max_capacity)
 
     # -- delay line ----------------------------------------------------------------------
 

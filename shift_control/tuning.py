@@ -111,6 +111,7 @@ def log_search(
     integers: Mapping[str, int] | None = None,
     n_screen: int = 16,
     max_evaluations: int = 80,
+    sweep_points: int = 0,
     seed: int = 0,
     failure_cost: float = 1e6,
     xatol: float = 0.01,
@@ -131,7 +132,15 @@ def log_search(
        until the simplex is within ``xatol`` decades and ``fatol`` in cost, or the budget of
        ``max_evaluations`` (screening included) is spent.  With ``n_screen=1`` and ``x0`` the
        search is a second round from ``x0``.
-    4. A cost that raises ``ValueError``, ``ArithmeticError`` or ``RuntimeError`` or is not
+    4. **Axis sweep** (with ``sweep_points`` > 0): from the best point so far, each value in
+       turn (in the box's order) is set to ``sweep_points`` levels evenly spaced in log10 from its
+       lower to its upper bound, the others held, and the best of them kept when it costs less
+       (one pass; ``len(bounds) * sweep_points`` evaluations besides ``max_evaluations``).
+       Nelder-Mead in a box of six or more values moves little within 80 evaluations: the
+       seven-speed's POUS 5 -> 6 and 6 -> 7 MIMO MPC tunings had a lower cost at the handover
+       time's lower bound than where their searches ended, and a second round of 80 or 200
+       evaluations from them did not get there (``docs/experiments.md``, experiment 6, session 7).
+    5. A cost that raises ``ValueError``, ``ArithmeticError`` or ``RuntimeError`` or is not
        finite counts as ``failure_cost``.
 
     Parameters
@@ -145,6 +154,8 @@ def log_search(
     integers
         Names rounded to an integer before ``cost`` sees them, with the smallest allowed
         integer (e.g. ``{"Np": Nc}``).
+    sweep_points
+        Levels per value of the axis sweep (0: none; else at least 2).
     error
         The exception class raised for bad arguments.
 
@@ -181,6 +192,8 @@ def log_search(
         raise error(f"n_screen must be a positive integer, found {n_screen!r}")
     if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int) or max_evaluations <= n_screen:
         raise error(f"max_evaluations must be an integer above n_screen = {n_screen}, found {max_evaluations!r}")
+    if isinstance(sweep_points, bool) or not isinstance(sweep_points, int) or sweep_points < 0 or sweep_points == 1:
+        raise error(f"sweep_points must be 0 (no sweep) or an integer of at least 2, found {sweep_points!r}")
 
     def values_at(z: np.ndarray) -> dict[str, float]:
         out = {n: float(10.0 ** np.clip(zi, a, b)) for n, zi, a, b in zip(names, z, lo, hi, strict=True)}
@@ -189,8 +202,10 @@ def log_search(
         return out
 
     history: list[tuple[dict[str, float], float]] = []
+    visited: list[np.ndarray] = []
 
     def f(z) -> float:
+        visited.append(np.clip(np.asarray(z, dtype=float), lo_a, hi_a))
         v = values_at(np.asarray(z, dtype=float))
         try:
             c = float(cost(dict(v)))
@@ -220,10 +235,27 @@ def log_search(
     res = minimize(f, z0, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
                    options={"maxfev": max_evaluations - len(points), "xatol": xatol, "fatol": fatol,
                             "adaptive": True, "initial_simplex": simplex})
+    if sweep_points:
+        _axis_sweep(f, visited, history, lo_a, hi_a, sweep_points)
     v_best, c_best = min(history, key=lambda item: item[1])
     return SearchResult(values=v_best, cost=c_best, start_values=values_at(z0), start_cost=c0,
                         n_evaluations=len(history), history=tuple(history), success=bool(res.success),
                         message=str(res.message))
+
+
+def _axis_sweep(f, visited: list[np.ndarray], history: list, lo: np.ndarray, hi: np.ndarray, levels: int) -> None:
+    """Step 4 of :func:`log_search`: one pass over the axes from the best point, ``levels`` log levels per axis."""
+    i_best = min(range(len(history)), key=lambda i: history[i][1])
+    z_best, c_best = visited[i_best].copy(), history[i_best][1]
+    for axis in range(z_best.size):
+        for level in np.linspace(lo[axis], hi[axis], levels):
+            if abs(level - z_best[axis]) < 1e-9:
+                continue
+            z = z_best.copy()
+            z[axis] = level
+            c = f(z)
+            if c < c_best:
+                z_best, c_best = z, c
 
 
 # ================================================================================== PID gains

@@ -7,6 +7,7 @@ import pytest
 
 from gearbox_models.actuator import (
     DEFAULT_ACTUATOR,
+    RELEASE_REQUEST,
     ActuatorInputError,
     ActuatorParameterError,
     ActuatorParameters,
@@ -79,12 +80,31 @@ def test_no_capacity_during_fill_and_fill_progress():
 
 def test_rate_limit_respected_per_step():
     dt = 1e-3
-    act = HydraulicActuator(request_torque=1e-9)  # filled, at the kiss point
+    act = HydraulicActuator(request_torque=1e-3)  # filled, at the kiss point
     caps, pressures = run(act, [700.0] * 200 + [1.0] * 200, dt)
     dp = np.diff(np.concatenate([[P.kiss_pressure], pressures]))
     assert np.all(np.abs(dp) <= P.rate_limit * dt * (1 + 1e-12))
     assert np.isclose(np.abs(dp), P.rate_limit * dt).sum() > 20  # the limit is active (both ways)
     assert np.all(np.abs(np.diff(caps)) <= act.k_torque * P.rate_limit * dt * (1 + 1e-12))
+
+
+@pytest.mark.parametrize("round_off", [8.9e-16, 1e-9, RELEASE_REQUEST])
+def test_a_request_of_round_off_releases_as_zero_does(round_off):
+    """A controller's zero computed in floating point (a QP at its bound) drains the clutch as 0 does.
+
+    Seen in the MIMO MPC's 8HP 6 -> 5 coast downshift: 8.9e-16 N m held the oncoming clutch at
+    its kiss pressure where 0 drained it, and the shift's peak jerk moved by 20 % with the last
+    bits of the engine speed.
+    """
+    dt = 1e-2
+    held = [300.0] * 20
+    zero = run(HydraulicActuator(request_torque=300.0), held + [0.0] * 60, dt)
+    tiny = run(HydraulicActuator(request_torque=300.0), held + [round_off] * 60, dt)
+    np.testing.assert_array_equal(tiny[0], zero[0])
+    np.testing.assert_array_equal(tiny[1], zero[1])
+    kept = run(HydraulicActuator(request_torque=300.0), held + [10 * RELEASE_REQUEST] * 60, dt)
+    assert kept[1][-1] == pytest.approx(P.kiss_pressure, rel=1e-6)  # a real request holds the kiss point
+    assert zero[1][-1] < P.kiss_pressure  # where a release drains
 
 
 def test_saturation_at_max_capacity():

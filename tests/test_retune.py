@@ -66,6 +66,29 @@ def test_a_pair_file_reads_back_as_found_and_says_the_path_choice():
     assert t.reproduce.endswith("--tune mimo_mpc PFUS 5-6 --choose-path")
 
 
+def test_a_second_round_with_the_sweep_says_where_it_started_and_how_to_reproduce_it():
+    found = {**_found(), "sweep_points": 5, "start_name": "mimo_mpc-pfus-5-6", "start": {"r_clutch": 0.4}}
+    text = R.pair_tuning_text("mimo_mpc", "PFUS", "5", "6", found, "2026-12-17")
+    t = tuning_from_dict(tomllib.loads(text), "mimo_mpc-pfus-5-6.toml")
+    assert "from mimo_mpc-pfus-5-6.toml's values as stored before this search (r_clutch 0.4)" in t.procedure
+    assert "at most 80 evaluations and an axis sweep of 5 levels per value: 80" in t.procedure
+    assert t.reproduce.endswith("--tune mimo_mpc PFUS 5-6 --sweep-points 5 --from-stored")
+    first = R.pair_tuning_text("mimo_mpc", "PFUS", "5", "6", _found(), "2026-12-17")
+    assert "from mimo_mpc-pfus.toml's values" in first and "axis sweep" not in first  # the first round, as before
+
+
+def test_renewal_jobs_carry_the_sweep_and_the_second_round():
+    jobs = R.retune_jobs(["PODS"], ["mimo_mpc"], sweep_points=5, from_stored=True)
+    assert {j["sweep_points"] for j in jobs} == {5}
+    assert [j["from_stored"] for j in jobs if j["pair"] is not None] == [True] * len(R.PAIR_TUNINGS[ShiftType.PODS])
+    assert "from_stored" not in next(j for j in jobs if j["pair"] is None)  # a type tuning has one round
+
+
+def test_a_second_round_needs_a_stored_tuning():
+    with pytest.raises(KeyError, match="no stored tuning mimo_mpc-pous-3-4 to start from"):
+        R.tune_pair("mimo_mpc", "POUS", "3", "4", from_stored=True)
+
+
 def test_a_type_file_is_the_types_default_with_one_table_per_shift():
     found = _found(records=R.type_records("PFUS"))
     text = R.type_tuning_text("mimo_mpc", "PFUS", found, "2026-12-17")

@@ -21,20 +21,40 @@ REL_TOLERANCE = 1e-3
 TUNINGS = sorted(all_tunings())
 
 
-@pytest.mark.parametrize("key", TUNINGS)
-def test_a_tuning_reproduces_its_stored_cost(key):
+def _cost(t, speed_factor: float = 1.0) -> float:
+    """The mean tuning cost of ``t`` over its scenarios, their engine speeds times ``speed_factor``."""
     from bondshift.experiments import tuning_cost
     from bondshift.results import tuning_scenario
 
-    t = all_tunings()[key]
-    t0 = time.perf_counter()
     costs = []
     for sc in t.scenarios:
-        costs.append(tuning_cost(t.controller, tuning_scenario(sc, t.gearbox), t.durations,
+        at = dict(sc, engine_speed_rpm=sc["engine_speed_rpm"] * speed_factor)
+        costs.append(tuning_cost(t.controller, tuning_scenario(at, t.gearbox), t.durations,
                                  scales=CostScales(**t.scales), tuning_name=t.name))
-    cost = sum(costs) / len(costs)
+    return sum(costs) / len(costs)
+
+
+@pytest.mark.parametrize("key", TUNINGS)
+def test_a_tuning_reproduces_its_stored_cost(key):
+    t = all_tunings()[key]
+    t0 = time.perf_counter()
+    cost = _cost(t)
     assert cost == pytest.approx(t.cost, rel=REL_TOLERANCE), f"{t.path.name}: stored {t.cost}, reproduced {cost:.6f}"
     assert time.perf_counter() - t0 < 60.0
+
+
+@pytest.mark.parametrize("key", TUNINGS)
+def test_a_tuning_cost_does_not_hang_on_the_last_bits_of_its_operating_point(key):
+    """The engine speeds raised by one part in 1e9: the cost stays within the reproduction tolerance.
+
+    A shift whose cost jumps there would reproduce on one machine and not on another (other SIMD
+    paths, other rounding): the MIMO MPC's 8HP 6 -> 5 coast downshift did, by 20 % of its peak jerk,
+    while a QP's zero of 8.9e-16 N m held the oncoming clutch at its kiss pressure
+    (``gearbox_models.actuator.RELEASE_REQUEST``).
+    """
+    t = all_tunings()[key]
+    cost = _cost(t, 1.0 + 1e-9)
+    assert cost == pytest.approx(t.cost, rel=REL_TOLERANCE), f"{t.path.name}: stored {t.cost}, nudged {cost:.6f}"
 
 
 def test_the_tunings_ship_as_package_data_and_read_as_calibrations():
