@@ -173,7 +173,8 @@ def plan_for(scenario: ShiftScenario):
 def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4, *,
                     gains: PIDGains | None = None, tuning: MPCTuning | None = None,
                     settings: PIDShiftSettings | None = None, solver: str = "auto",
-                    trajectory: TrajectorySettings | bool | None = None, tuning_name: str | None = None):
+                    trajectory: TrajectorySettings | bool | None = None, tuning_name: str | None = None,
+                    overrides: Mapping[str, float] | None = None):
     """A controller of the head to head for ``scenario`` with target speed-phase duration ``duration`` [s].
 
     :func:`bondshift.compare.make_controller` (the one entry point, over
@@ -195,11 +196,14 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
         within ``[0, c_max T_in]``, its ``speed-phase`` tuning).
     tuning_name
         Start from this named tuning of ``kind`` (e.g. ``"comfort"``).
+    overrides
+        Flat settings over the tuning's (and over ``settings``), e.g. ``{"torque_use": 0.8}``;
+        not for the ramp.
 
     Raises
     ------
     ExperimentError
-        For an unknown kind or a non-positive duration.
+        For an unknown kind, a non-positive duration or overrides for the ramp.
     """
     from .compare import make_controller as make
 
@@ -210,12 +214,14 @@ def make_controller(kind: str, scenario: ShiftScenario = NOMINAL, duration: floa
     plant = build_plant(scenario.friction, scenario.params)
     _, pedal = initial_state(plant, scenario)
     if kind == "ramp":
+        if overrides:
+            raise ExperimentError(f"the ramp takes no settings overrides, found {sorted(overrides)}")
         return make("ramp", scenario, pedal, {"t_speed": float(duration)})
     objects = {"gains": gains, "tuning": tuning, "trajectory": None if trajectory is True else trajectory}
-    if settings is not None:  # a settings object: its fields as flat settings over the tuning's
-        flat = dataclasses.asdict(replace(settings, speed_time=float(duration)))
-        return make(kind, scenario, pedal, flat, tuning_name=tuning_name, **objects)
-    return make(kind, scenario, pedal, {"speed_time": float(duration)}, tuning_name=tuning_name, **objects)
+    # a settings object: its fields as flat settings over the tuning's
+    flat = {"speed_time": float(duration)} if settings is None else dataclasses.asdict(
+        replace(settings, speed_time=float(duration)))
+    return make(kind, scenario, pedal, {**flat, **(overrides or {})}, tuning_name=tuning_name, **objects)
 
 
 # ============================================================================== evaluation

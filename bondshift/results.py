@@ -101,6 +101,11 @@ EQUAL_DURATION = 0.10
 EQUAL_DURATION_ATTEMPTS = 2
 """How often :func:`equal_duration_run` asks the MIMO MPC again for the PID's speed phase."""
 
+EQUAL_DURATION_TORQUE_USE = 0.9
+"""The largest share of the input torque the MIMO MPC's profile may ask for when :func:`equal_duration_run`
+asks a stretched profile for the PID's speed phase (``PIDShiftSettings.torque_use``, 0.7 by default: the rest
+is the feedback's margin; 0.9 leaves it a tenth)."""
+
 
 @dataclass(frozen=True)
 class Point:
@@ -573,14 +578,17 @@ def gearbox_cases(gearbox: str = "zf-8hp70") -> list[tuple[str, str, ShiftType]]
     return ups + downs
 
 
-def _metrics(controller: str, scenario: ShiftScenario, duration: float = TARGET) -> dict:
+def _metrics(controller: str, scenario: ShiftScenario, duration: float = TARGET, torque_use: float | None = None
+             ) -> dict:
     from .experiments import evaluate
 
+    overrides = None if torque_use is None else {"torque_use": float(torque_use)}
     try:
-        m = evaluate(controller, scenario, duration)
+        m = evaluate(controller, scenario, duration, overrides=overrides)
     except Exception as exc:  # a failure is a result of the table
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"}
-    return {"completed": bool(m["oncoming_locked"] and m["offgoing_released"]), "asked_s": float(duration),
+    extra = {} if torque_use is None else {"torque_use": float(torque_use)}
+    return {**extra, "completed": bool(m["oncoming_locked"] and m["offgoing_released"]), "asked_s": float(duration),
             "speed_phase_s": float(m["speed_phase_s"]), "target_s": float(m["cost_target_s"]),
             "peak_jerk_mps3": float(m["peak_jerk_mps3"]), "clutch_energy_J": float(m["clutch_energy_J"]),
             "constraint_violations": int(m["constraint_violations"]), "solver_failures": int(m["solver_failures"]),
@@ -632,9 +640,11 @@ def equal_duration_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
     0.4 s both were asked for (the ZF 8HP's POUS: 0.34 s), the MIMO MPC on it.  The MIMO MPC is
     asked again, for :math:`T_{asked} = T_{asked,0}\,T_{PID}/T_{MPC}` (a secant step on the last
     run, at most ``attempts`` times) until its speed phase is within :data:`EQUAL_DURATION` of
-    the PID's; the PID's run is not touched.  Returns that run's metrics (``asked_s`` says what it
-    was asked for), or None when none got there (a downshift whose profile is stretched to what its
-    input torque can do does not move with the request; a failed run).
+    the PID's; the PID's run is not touched.  A profile stretched to what its input torque can do (a
+    downshift's) does not move with the request: then the MIMO MPC is asked for the PID's duration with the
+    torque that needs (:func:`_with_more_torque`).  Returns that run's metrics (``asked_s`` says what it
+    was asked for, ``torque_use`` the share of the input torque where it was raised), or None when none
+    got there (a failed run, or more torque than :data:`EQUAL_DURATION_TORQUE_USE` needed).
     """
     last = mpc
     for _ in range(attempts):
@@ -645,9 +655,38 @@ def equal_duration_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
         if _equal(again, pid):
             return again
         if abs(again["speed_phase_s"] - last["speed_phase_s"]) < 1e-9:  # the request does not move it
-            return None
+            return _with_more_torque(scenario, pid, again)
         last = again
     return None
+
+
+def _with_more_torque(scenario: ShiftScenario, pid: Mapping, stretched: Mapping) -> dict | None:
+    r"""The MIMO MPC's stretched profile asked for the PID's speed phase with a larger share of the input torque.
+
+    The shortest feasible profile is :math:`T = 1.875\,J\,\Delta\omega / (u\,|T_{in}|)`
+    (``PIDSpeedLaw.feasible_duration``), so the PID's :math:`T_{PID}` needs :math:`u = u_0\,T/T_{PID}`;
+    it is run when that is at most :data:`EQUAL_DURATION_TORQUE_USE` (with the cap where it is above)
+    and kept when it is clean and within :data:`EQUAL_DURATION` of the PID's.  Only a MIMO MPC slower
+    than the PID is sped up this way (a faster one is not slowed down by less torque).
+    """
+    if stretched["speed_phase_s"] <= pid["speed_phase_s"]:
+        return None
+    u0 = _torque_use(scenario)
+    u = min(EQUAL_DURATION_TORQUE_USE, u0 * stretched["speed_phase_s"] / pid["speed_phase_s"])
+    if u <= u0:
+        return None
+    again = _metrics("mimo_mpc", scenario, pid["speed_phase_s"], torque_use=u)
+    return again if "error" not in again and _good(again) and _equal(again, pid) else None
+
+
+def _torque_use(scenario: ShiftScenario) -> float:
+    """The share of the input torque the MIMO MPC's default tuning for ``scenario``'s shift lets a profile ask for."""
+    from shift_control.registry import settings_objects
+
+    gearbox = scenario.params.gearbox.name
+    made = settings_objects("mimo_mpc", shift_type=scenario.shift_type, gearbox=gearbox,
+                            shift=(scenario.from_gear, scenario.to_gear))
+    return float(made["settings"].torque_use)
 
 
 def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, gearbox: str = "",
@@ -731,6 +770,8 @@ def _cell(m: Mapping) -> str:
         flags += " RL"
     if abs(m.get("asked_s", TARGET) - TARGET) > 1e-9:
         flags += f" EQ {m['asked_s']:.2f}"
+    if "torque_use" in m:
+        flags += f" u {m['torque_use']:.2f}"
     return (f"{m['speed_phase_s']:.2f} / {m['peak_jerk_mps3']:.1f} / {m['clutch_energy_J'] / 1e3:.2f}{flags}")
 
 
@@ -815,7 +856,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         s = summary(rows)
         print(f"\n{name}: cells are speed phase [s] / peak jerk [m/s^3] / clutch heat [kJ]; NC not completed, "
               "vN violations, TO phase timeout, fN solver failures, RL landing re-planned (overdue), EQ T asked "
-              "again for the PID's speed phase [s]\n")
+              "again for the PID's speed phase [s], u U with U of the input torque (equal_duration_run)\n")
         print(format_rows(rows, markdown=args.markdown))
         print(f"\ntarget met in {s['met']} of {s['cases']} cases ({100 * s['share']:.0f} %); MIMO MPC not clean in: "
               f"{'; '.join(s['mimo_not_clean']) or 'none'}; ramp better than a closed loop in: "

@@ -231,6 +231,16 @@ def test_bad_set_ups():
         make_controller("LQR")
     with pytest.raises(ExperimentError, match="positive"):
         make_controller("pid", duration=0.0)
+    with pytest.raises(ExperimentError, match=r"ramp takes no settings overrides, found \['torque_use'\]"):
+        make_controller("ramp", overrides={"torque_use": 0.8})
+
+
+def test_overrides_replace_one_setting_over_the_tuning_s():
+    """``overrides`` change the named setting and nothing else: a larger torque share shortens a stretched profile."""
+    base = make_controller("pid")
+    more = make_controller("pid", overrides={"torque_use": 0.9})
+    assert more.speed.torque_use == 0.9 and base.speed.torque_use == 0.7
+    assert more.speed.gains == base.speed.gains and more.speed.landing_slip == base.speed.landing_slip
 
 
 def test_the_calibrations_each_beat_the_pid_tuned_on_their_cost():

@@ -50,8 +50,8 @@ def _fake_metrics(law):
     """A ``_metrics`` whose MIMO MPC lands at ``law(asked)`` [s]; records what it was asked."""
     asked = []
 
-    def fake(controller, scenario, duration=R.TARGET):
-        assert controller == "mimo_mpc"
+    def fake(controller, scenario, duration=R.TARGET, torque_use=None):
+        assert controller == "mimo_mpc" and torque_use is None
         asked.append(duration)
         return _m(law(duration), jerk=0.5, heat=600.0, asked=duration)
 
@@ -78,20 +78,49 @@ def test_equal_duration_run_takes_secant_steps_until_within_tolerance(monkeypatc
     assert abs(again["speed_phase_s"] / 0.30 - 1.0) <= R.EQUAL_DURATION
 
 
-@pytest.mark.parametrize(("law", "extra"), [
-    (lambda d: 0.85, {}),  # a stretched profile: the request does not move the speed phase
-    (lambda d: 0.9 * d + 0.04, {"constraint_violations": 2}),  # the shorter run violates a constraint
-])
-def test_equal_duration_run_gives_up_without_a_clean_equal_run(monkeypatch, law, extra):
-    def fake(controller, scenario, duration=R.TARGET):
-        return _m(law(duration), asked=duration, **extra)
+def _stretched(T0, u0=0.7, **extra):
+    """A ``_metrics`` of a profile stretched to its torque: ``T0`` whatever is asked, ``T0 u0 / u`` with ``u``."""
+    calls = []
 
+    def fake(controller, scenario, duration=R.TARGET, torque_use=None):
+        calls.append(torque_use)
+        T = T0 if torque_use is None else T0 * u0 / torque_use
+        out = _m(T, asked=duration, **extra)
+        if torque_use is not None:
+            out["torque_use"] = torque_use
+        return out
+
+    return fake, calls
+
+
+def test_a_stretched_profile_is_asked_for_the_pid_s_duration_with_the_torque_that_needs(monkeypatch):
+    fake, calls = _stretched(0.85)
     monkeypatch.setattr(R, "_metrics", fake)
-    assert R.equal_duration_run(None, _m(0.69), _m(0.85)) is None
+    monkeypatch.setattr(R, "_torque_use", lambda scenario: 0.7)
+    again = R.equal_duration_run(None, _m(0.69), _m(0.85))
+    assert again is not None and again["speed_phase_s"] == pytest.approx(0.69)
+    assert calls[-1] == pytest.approx(0.7 * 0.85 / 0.69) and again["asked_s"] == 0.69
+    assert R._cell(again).endswith(f"EQ 0.69 u {0.7 * 0.85 / 0.69:.2f}")
+
+
+@pytest.mark.parametrize(("pid_T", "law", "extra"), [
+    (0.50, None, {}),  # stretched, and the PID's duration needs more than EQUAL_DURATION_TORQUE_USE
+    (0.95, None, {}),  # stretched, but slower than the PID's: not slowed down
+    (0.69, lambda d: 0.9 * d + 0.04, {"constraint_violations": 2}),  # the shorter run violates a constraint
+])
+def test_equal_duration_run_gives_up_without_a_clean_equal_run(monkeypatch, pid_T, law, extra):
+    if law is None:
+        fake, _ = _stretched(0.85, **extra)
+    else:
+        def fake(controller, scenario, duration=R.TARGET, torque_use=None):
+            return _m(law(duration), asked=duration, **extra)
+    monkeypatch.setattr(R, "_metrics", fake)
+    monkeypatch.setattr(R, "_torque_use", lambda scenario: 0.7)
+    assert R.equal_duration_run(None, _m(pid_T), _m(0.85)) is None
 
 
 def test_case_row_keeps_the_first_run_and_compares_the_equal_one(monkeypatch):
-    def fake(controller, scenario, duration=R.TARGET):
+    def fake(controller, scenario, duration=R.TARGET, torque_use=None):
         if controller == "pid":
             return _m(0.34, jerk=10.0, heat=3000.0)
         if controller == "ramp":
@@ -115,3 +144,13 @@ def test_the_8hp_1_2_at_150_nm_is_compared_at_the_pid_s_duration():
     assert row["equal_duration"]
     assert row["mimo_mpc"]["asked_s"] < R.TARGET
     assert R._good(row["mimo_mpc"])
+
+
+def test_the_seven_speed_2_1_coast_downshift_is_compared_at_the_pid_s_duration_with_more_torque():
+    """At 2000 rpm the blip's profile needs 0.55 s at 70 % of the engine's torque, the PID drags in 0.49 s."""
+    row = R.case_row("2", "1", ShiftType.PFDS, R.POINTS[ShiftType.PFDS][1])
+    first, again = row["mimo_mpc_at_target"], row["mimo_mpc"]
+    assert first["speed_phase_s"] > 1.1 * row["pid"]["speed_phase_s"]
+    assert R._torque_use(R.scenario_of("2", "1", R.POINTS[ShiftType.PFDS][1])) < again["torque_use"]
+    assert again["torque_use"] <= R.EQUAL_DURATION_TORQUE_USE
+    assert row["equal_duration"] and R._good(again)
