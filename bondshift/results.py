@@ -809,6 +809,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--markdown", action="store_true", help="Markdown tables")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     ap.add_argument("--no-8hp", action="store_true", help="only the seven-speed table")
+    ap.add_argument("--figure", metavar="FILE", help="also draw every case's jerk and heat ratios into FILE "
+                    "(bondshift.results_figure; PNG or SVG by the suffix)")
+    ap.add_argument("--rows", metavar="FILE", help="tabulate (and draw, with --figure) the rows a previous --json "
+                    "FILE wrote instead of simulating")
     ap.add_argument("--tune", nargs="+", metavar="ID TYPE [FROM-TO]",
                     help="rerun the search of a tuning file (pid, mpc or mimo_mpc and PFDS, PODS or PFUS: the type's; "
                          "or pid or mimo_mpc, a type and a gear pair, e.g. mimo_mpc POUS 5-6) and print it")
@@ -849,7 +853,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def progress(r):
         print(f"  {r['gearbox']} {r['shift']} {r['type']} {r['point']}", file=sys.stderr, flush=True)
 
-    out = results(gearbox_table=not args.no_8hp, progress=progress)
+    out = _read_rows(args.rows, ap) if args.rows else results(gearbox_table=not args.no_8hp, progress=progress)
     for name, rows in out.items():
         if not rows:
             continue
@@ -863,8 +867,30 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{'; '.join(s['ramp_better']) or 'none'}")
     if args.json:
         write_text_atomic(args.json, json.dumps(out, indent=1))
+    if args.figure:
+        from .results_figure import ratio_figure
+
+        try:
+            print(f"wrote {ratio_figure(out, args.figure)}")
+        except ValueError as exc:  # nothing to draw, or a suffix matplotlib does not write
+            ap.error(f"--figure {args.figure}: {' '.join(str(exc).split())}")
     print(machine_note())
     return 0
+
+
+def _read_rows(path: str, ap) -> dict:
+    """The tables a previous ``--json FILE`` wrote (name -> rows); a file that is not one is a one-line error."""
+    import json
+    from pathlib import Path
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        ap.error(f"--rows {path}: {' '.join(str(exc).split())}")
+    if not (isinstance(data, dict) and data and all(isinstance(v, list) for v in data.values())):
+        ap.error(f"--rows {path}: expected the JSON of --json (table name -> list of rows), found "
+                 f"{type(data).__name__}")
+    return data
 
 
 def tunings_table(*, markdown: bool = False) -> str:
