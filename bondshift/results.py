@@ -481,8 +481,8 @@ def _search_text(found: Mapping, where: str) -> str:
     return (f"search: {where}, shift_control.tuning.log_search over {box} (log10) from {origin}, {n} points "
             f"screened (x0 and {n - 1} Sobol, seed 0) then bounded Nelder-Mead, at most "
             f"{found.get('max_evaluations', 80)} evaluations{sweep}: {found['n_evaluations']}, {found['wall_s']:.0f} "
-            "s on 2 "
-            f"shared cores; best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
+            "s on 2 shared cores; "
+            f"best {found['search_cost']:.4f} (screening {found['screen_cost']:.4f}), rounded to 3 "
             f"significant digits: {found['cost']:.4f}; every other setting {found['base']}.toml's")
 
 
