@@ -255,16 +255,10 @@ def type_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[fl
 
 
 def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[float, float]]:
-    """The box of :func:`tune_pair`: :data:`SEARCH_BOXES`; for ``mimo_mpc`` :data:`TRAJECTORY_BOX` in a POUS and
-    :data:`HANDOVER_BOX` in a PODS; :data:`FILL_BOX` in a PFDS."""
-    box = dict(SEARCH_BOXES[controller])
-    t = ShiftType(shift_type)
-    if controller == "mimo_mpc" and t is ShiftType.POUS:
+    """The box of :func:`tune_pair`: :func:`type_box`'s, and :data:`TRAJECTORY_BOX` for ``mimo_mpc`` in a POUS."""
+    box = type_box(controller, shift_type)
+    if controller == "mimo_mpc" and ShiftType(shift_type) is ShiftType.POUS:
         box.update(TRAJECTORY_BOX)
-    if controller == "mimo_mpc" and t is ShiftType.PODS:
-        box.update(HANDOVER_BOX)
-    if t is ShiftType.PFDS:
-        box.update(FILL_BOX)
     return box
 
 
@@ -421,12 +415,10 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
     t = ShiftType(shift_type)
     base = tuning(controller, BASE_TUNINGS[t][controller])
     box = pair_box(controller, t)
-    start = base
-    if from_stored:
-        key = f"{controller}-{pair_tuning_name(t, from_gear, to_gear, gearbox)}"
-        if key not in all_tunings():
-            raise KeyError(f"no stored tuning {key} to start from; tune the pair without from_stored first")
-        start = all_tunings()[key]
+    key = f"{controller}-{pair_tuning_name(t, from_gear, to_gear, gearbox)}"
+    start = all_tunings().get(key) if from_stored else base
+    if start is None:
+        raise KeyError(f"no stored tuning {key} to start from; tune the pair without from_stored first")
     found = _search(controller, pair_records(from_gear, to_gear, t, gearbox), base, box, _start(controller, box, start),
                     gearbox=gearbox, planned=planned, n_screen=n_screen, max_evaluations=max_evaluations,
                     progress=progress, sweep_points=sweep_points)
@@ -664,10 +656,10 @@ def _with_more_torque(scenario: ShiftScenario, pid: Mapping, stretched: Mapping)
     r"""The MIMO MPC's stretched profile asked for the PID's speed phase with a larger share of the input torque.
 
     The shortest feasible profile is :math:`T = 1.875\,J\,\Delta\omega / (u\,|T_{in}|)`
-    (``PIDSpeedLaw.feasible_duration``), so the PID's :math:`T_{PID}` needs :math:`u = u_0\,T/T_{PID}`;
-    it is run when that is at most :data:`EQUAL_DURATION_TORQUE_USE` (with the cap where it is above)
-    and kept when it is clean and within :data:`EQUAL_DURATION` of the PID's.  Only a MIMO MPC slower
-    than the PID is sped up this way (a faster one is not slowed down by less torque).
+    (``shift_control.pid_shift.SpeedPhasePID.feasible_duration``), so the PID's :math:`T_{PID}` needs
+    :math:`u = u_0\,T/T_{PID}`; it is run when that is at most :data:`EQUAL_DURATION_TORQUE_USE` (with the
+    cap where it is above) and kept when it is clean and within :data:`EQUAL_DURATION` of the PID's.  Only a
+    MIMO MPC slower than the PID is sped up this way (a faster one is not slowed down by less torque).
     """
     if stretched["speed_phase_s"] <= pid["speed_phase_s"]:
         return None
