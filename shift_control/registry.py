@@ -83,6 +83,7 @@ __all__ = [
     "check_supported",
     "controller_spec",
     "label",
+    "path_excluded",
     "setting_types",
     "settings_objects",
     "shift_name",
@@ -498,8 +499,7 @@ def build(controller_id: str, context: ShiftContext, settings: Mapping[str, Any]
     if tuning_name is None and controller_id == "mimo_mpc" and objects.get("trajectory") is False:
         tuning_name = "speed-phase"
     elif objects.get("trajectory") is None and "trajectory" in controller_spec(controller_id).groups:
-        tuned = _tuning_of(controller_id, tuning_name, plan, gearbox)
-        if not tuned.planned or _below_tuned_kickdown(plan, tuned):
+        if path_excluded(context, _tuning_of(controller_id, tuning_name, plan, gearbox)):
             objects["trajectory"] = False  # found (and measured) without the planned path, or outside where it was
     made = settings_objects(controller_id, settings, shift_type=plan.shift_type, gearbox=gearbox,
                             shift=(plan.from_gear, plan.to_gear), tuning=tuning_name)
@@ -509,24 +509,47 @@ def build(controller_id: str, context: ShiftContext, settings: Mapping[str, Any]
     return _FACTORIES[controller_id](context, **made)
 
 
-def _below_tuned_kickdown(plan, tuned) -> bool:
-    """Whether a kick-down (PODS) has less input torque than any scenario its tuning was found on.
+def path_excluded(ctx: ShiftContext, tuned=None) -> str:
+    """Why the shift of ``ctx`` runs without its type's planned path ("" when it runs with it).
 
-    Such a shift runs the MIMO MPC's speed-phase law on the tuning's weights without the kick-down
-    path (:mod:`shift_control.kickdown`), as it does with the lock-up open.  The path's release, pre-cut
-    and reinstatement were chosen at the PODS points (120 and 200 N m, ``kickdown.REINSTATEMENT_TIME``),
-    and outside them nothing checked it.  In the WLTC (``benchmarks.bench_simulator --cycle``; 9
-    kick-downs at 27-75 N m) the drive without the path below 120 N m had one excursion beyond the GTR 15
-    band of 0.55 s (two of 1.05 s with it), a largest peak of 34.7 against 41.8 m/s^3, 144 against
-    148 kJ; the light-pedal 4 -> 3 at 27 N m still flares for 1.6 s, with the path or without (its input
-    torque is small), and the driver's pressing on re-targets it.  The power-on upshifts keep their path
-    at any torque: the same rule for them gave 63 against 22 shifts above 10 m/s^3 (the light-pedal
-    1 -> 2 and 2 -> 3 of the drive need it).
+    The one rule for both places that decide it: :func:`build` asks with the tuning it starts from
+    (``tuned``), the path's own construction (:func:`_planned_path`) without one, so that an explicit
+    trajectory passed by a caller is also refused where the plant cannot follow it.
+
+    * a PODS or PFUS through an open converter (``ctx.lockup_open``): the engine reaches the input only
+      through the converter, and the kick-down's cut cannot shape the turbine's motion (four WLTC
+      kick-downs failed with it);
+    * a PFUS without the full-load torque (``ctx.max_engine_torque`` None): its path raises the engine;
+    * a tuning found without the path (``tuned.planned`` False: its search chose the speed-phase law
+      alone, :func:`bondshift.results.choosing_path`);
+    * a kick-down with less input torque than any scenario its tuning was found on
+      (``tuned.input_torque_range``).  The path's release, pre-cut and reinstatement were chosen at the
+      PODS points (120 and 200 N m, ``kickdown.REINSTATEMENT_TIME``), and outside them nothing checked
+      it.  In the WLTC (``benchmarks.bench_simulator --cycle``; 9 kick-downs at 27-75 N m) the drive
+      without the path below 120 N m had one excursion beyond the GTR 15 band of 0.55 s (two of 1.05 s
+      with it), a largest peak of 34.7 against 41.8 m/s^3, 144 against 148 kJ; the light-pedal 4 -> 3
+      at 27 N m still flares for 1.6 s, with the path or without (its input torque is small), and the
+      driver's pressing on re-targets it.  The power-on upshifts keep their path at any torque: the
+      same rule for them gave 63 against 22 shifts above 10 m/s^3 (the light-pedal 1 -> 2 and 2 -> 3 of
+      the drive need it).
+
+    A PFDS lands without a path of this kind (its blip is the speed-phase law's), which is not an
+    exclusion: "" for it.
     """
-    if plan.shift_type is not ShiftType.PODS:
-        return False
+    kind = ctx.plan.shift_type
+    if kind in (ShiftType.PODS, ShiftType.PFUS) and ctx.lockup_open:
+        return f"the lock-up clutch is open over the {ctx.shift} {kind.value}"
+    if kind is ShiftType.PFUS and ctx.max_engine_torque is None:
+        return f"the {ctx.shift} PFUS has no full-load torque (ShiftContext.max_engine_torque)"
+    if tuned is None:
+        return ""
+    if not tuned.planned:
+        return "its tuning was found without the planned path"
     tuned_range = tuned.input_torque_range
-    return tuned_range is not None and abs(float(plan.input_torque)) < tuned_range[0]
+    if kind is ShiftType.PODS and tuned_range is not None and abs(float(ctx.plan.input_torque)) < tuned_range[0]:
+        return (f"the {ctx.shift} kick-down's input torque {abs(float(ctx.plan.input_torque)):.1f} N m is below "
+                f"the {tuned_range[0]:.1f} N m its tuning was found at")
+    return ""
 
 
 def _tuning_of(controller_id: str, tuning_name: str | None, plan, gearbox: str | None):
@@ -587,16 +610,18 @@ def _path(ctx: ShiftContext, settings, trajectory):
 
 
 def _planned_path(ctx: ShiftContext, settings, trajectory):
-    """The planned path of the shift's type, or None where there is none (a PFDS lands without one, a PODS or
-    PFUS through an open converter, a PFUS without the full-load torque)."""
+    """The planned path of the shift's type, or None where there is none (a PFDS lands without one) or the
+    plant cannot follow it (:func:`path_excluded`)."""
     kind = ctx.plan.shift_type
+    if path_excluded(ctx):
+        return None
     if kind is ShiftType.POUS:
         return _path(ctx, settings, trajectory)
-    if kind is ShiftType.PODS and not ctx.lockup_open:
+    if kind is ShiftType.PODS:
         from .kickdown import kickdown_path  # a kick-down's planned path (release, flare, handover)
 
         return kickdown_path(ctx.plan, settings, trajectory, params=ctx.params, dt=ctx.dt)
-    if kind is ShiftType.PFUS and not ctx.lockup_open and ctx.max_engine_torque is not None:
+    if kind is ShiftType.PFUS:
         from .coast_upshift import coast_upshift_path  # a coast upshift's planned path (release, flare, handover)
 
         return coast_upshift_path(ctx.plan, settings, trajectory, max_engine_torque=float(ctx.max_engine_torque),

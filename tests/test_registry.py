@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import re
+
 import pytest
 
 from shift_control.phases import ShiftType
@@ -108,3 +111,37 @@ def test_one_id_is_one_controller_on_every_shift_type():
     _, pedal = initial_state(build_plant(pods.friction, pods.params), pods)
     with pytest.raises(UnsupportedShiftError, match=r"^pid_trajectory does not run the 4->3 PODS"):
         make_controller("pid_trajectory", pods, pedal)
+
+
+@pytest.mark.parametrize("shift, kind, point, context, tuned, reason", [
+    (("5", "4"), ShiftType.PODS, 0, {}, True, ""),
+    (("5", "4"), ShiftType.PODS, 0, {"lockup_open": True}, False, r"lock-up clutch is open over the 5->4 PODS"),
+    (("4", "5"), ShiftType.PFUS, 0, {"lockup_open": True}, False, r"lock-up clutch is open over the 4->5 PFUS"),
+    (("4", "5"), ShiftType.PFUS, 0, {"max_engine_torque": None}, False, r"4->5 PFUS has no full-load torque"),
+    (("1", "2"), ShiftType.PFUS, 0, {}, True, r"found without the planned path"),  # its search chose no path
+    (("3", "4"), ShiftType.POUS, 0, {"lockup_open": True}, True, ""),  # an upshift keeps its path
+    (("3", "2"), ShiftType.PFDS, 0, {}, True, ""),
+])
+def test_one_rule_says_why_a_shift_runs_without_its_planned_path(shift, kind, point, context, tuned, reason):
+    # build (with the tuning it starts from) and the path's construction (without) ask the same function
+    from plans import case_plan
+
+    from shift_control.registry import ShiftContext, path_excluded
+
+    plan = case_plan(*shift, kind, point)
+    ctx = ShiftContext(plan, **{"max_engine_torque": 300.0, **context})
+    why = path_excluded(ctx, default_tuning("mimo_mpc", kind, shift=shift) if tuned else None)
+    assert (why == "") if not reason else re.search(reason, why), why
+
+
+def test_a_light_kick_down_is_excluded_from_its_path_by_its_tuning_range():
+    from plans import case_plan
+
+    from shift_control.registry import ShiftContext, path_excluded
+
+    plan = case_plan("4", "3", ShiftType.PODS, 0)
+    tuned = default_tuning("mimo_mpc", ShiftType.PODS, shift=("4", "3"))
+    light = ShiftContext(dataclasses.replace(plan, input_torque=30.0), max_engine_torque=300.0)
+    assert path_excluded(ShiftContext(plan, max_engine_torque=300.0), tuned) == ""
+    assert path_excluded(light, None) == ""  # the range is the tuning's
+    assert "input torque 30.0 N m is below the 120.0 N m its tuning was found at" in path_excluded(light, tuned)
