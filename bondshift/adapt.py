@@ -69,6 +69,11 @@ describe such sensors but give no accuracy figure: the value is reasoned from th
 and the sample time, not quoted.)"""
 
 
+ADAPTING_CONTROLLERS = ("mimo_mpc", "mpc", "pid")
+"""The controller ids a sequence runs: the closed loops the estimator and the learnt values were built and measured
+with (experiment 5); the open-loop ramp has no feedback for them to act through."""
+
+
 class AdaptError(ValueError):
     """A variation, a shift or a sequence setting out of its range (the message names the key)."""
 
@@ -467,8 +472,9 @@ def run_command(shift: str, kind: str, vary: Sequence[str], shifts: int, adapt: 
 
     from shift_control.registry import UnsupportedShiftError, check_supported
 
-    if kind not in ("mimo_mpc", "pid", "mpc"):
-        raise AdaptError(f"-c {kind}: adaptation runs the closed loops mimo_mpc, mpc and pid")
+    if kind not in ADAPTING_CONTROLLERS:
+        raise AdaptError(f"-c {kind}: adaptation runs the closed loops {', '.join(ADAPTING_CONTROLLERS[:-1])} and "
+                         f"{ADAPTING_CONTROLLERS[-1]}")
     scenario = shift_scenario(shift, shift_type, speed=speed, torque=torque, pedal=pedal, gearbox=gearbox)
     try:
         check_supported(kind, scenario.shift_type, f"{scenario.from_gear}->{scenario.to_gear}")

@@ -68,13 +68,28 @@ def demo() -> None:
     run_demo()
 
 
+def _either(names: tuple[str, ...]) -> str:
+    """``"a, b or c"``."""
+    return f"{', '.join(names[:-1])} or {names[-1]}" if len(names) > 1 else names[0]
+
+
+CONTROLLER_IDS = ("ramp", "pid", "mpc", "mimo_mpc", "pid_trajectory")
+"""The controller ids named in ``simulate --help`` (``shift_control.registry.CONTROLLERS``, which a test compares;
+written out so that ``--help`` does not import the registry and numpy, ~0.5 s)."""
+
+ADAPTING_IDS = ("mimo_mpc", "mpc", "pid")
+"""The ids ``adapt --help`` names (``bondshift.adapt.ADAPTING_CONTROLLERS``, compared by the same test)."""
+
+FRICTION_LAWS = ("coulomb", "viscous", "stribeck", "karnopp")
+"""The friction laws ``--friction`` names (``gearbox_models.friction.FRICTION_MODELS``, compared by the test)."""
+
 _FROM = typer.Option("--from", help="Gear before the shift.")
 _TO = typer.Option("--to", help="Gear after the shift.")
 _SPEED = typer.Option("--speed", help="Engine speed before the shift [rpm].")
 _TORQUE = typer.Option("--torque", help="Engine torque before the shift [N m].")
 _PEDAL = typer.Option("--pedal", help="Pedal 0..1 instead of --torque: the engine torque of the map at --speed "
                       "(0: pedal released, the power-off shift at the engine's drag).")
-_FRICTION = typer.Option("--friction", help="Friction model: coulomb, viscous, stribeck, karnopp.")
+_FRICTION = typer.Option("--friction", help=f"Friction model: {', '.join(FRICTION_LAWS)}.")
 _DT = typer.Option("--dt", help="Controller sample time [s].")
 _DURATION = typer.Option("--duration", help="Simulated time [s].")
 _OUT = typer.Option("-o", "--out", help="Output folder for figures and metrics, used as given. Without -o, each run "
@@ -94,7 +109,7 @@ _SCENARIO = typer.Option("--scenario", help="Scenario file (.toml, .yaml or .jso
 def simulate(
     ctx: typer.Context,
     controller: Annotated[
-        str, typer.Option("--controller", "-c", help="ramp, pid, mpc, mimo_mpc or pid_trajectory.")
+        str, typer.Option("--controller", "-c", help=f"{_either(CONTROLLER_IDS)}.")
     ] = "pid",
     from_gear: Annotated[str, _FROM] = "3",
     to_gear: Annotated[str, _TO] = "4",
@@ -423,7 +438,7 @@ def adapt(
     torque: Annotated[float | None, _TORQUE] = None,
     pedal: Annotated[float | None, _PEDAL] = None,
     gearbox: Annotated[str, _GEARBOX] = "",
-    controller: Annotated[str, typer.Option("--controller", "-c", help="mimo_mpc, mpc or pid.")] = "mimo_mpc",
+    controller: Annotated[str, typer.Option("--controller", "-c", help=f"{_either(ADAPTING_IDS)}.")] = "mimo_mpc",
     vary: Annotated[
         list[str] | None,
         typer.Option("--vary", help="Plant variation KEY=VALUE (repeatable): friction, friction_spread, "

@@ -298,3 +298,17 @@ def test_a_job_that_cannot_be_pickled_is_drawn_in_the_command_s_own_process(tmp_
     paths = painter.render(job)
     assert [p.name for p in paths] == ["shift_34_pid.png", "shift_34_pid.svg"] and all(p.stat().st_size for p in paths)
     assert painter._pid is None  # the child was ended and waited for
+
+
+def test_the_static_help_lists_follow_the_registries():
+    # written out in bondshift.cli so that --help imports neither the registry nor numpy
+    from bondshift.adapt import ADAPTING_CONTROLLERS
+    from bondshift.cli import ADAPTING_IDS, CONTROLLER_IDS, FRICTION_LAWS
+    from gearbox_models.friction import FRICTION_MODELS
+    from shift_control.registry import CONTROLLERS
+
+    assert CONTROLLER_IDS == tuple(CONTROLLERS)
+    assert ADAPTING_IDS == ADAPTING_CONTROLLERS
+    assert FRICTION_LAWS == tuple(FRICTION_MODELS)
+    _, out = _loaded_after(["simulate", "--help"])
+    assert "ramp, pid, mpc, mimo_mpc or pid_trajectory." in " ".join(out.split())
