@@ -45,6 +45,7 @@ __all__ = [
     "BASE_TUNINGS",
     "CONTROLLERS",
     "EQUAL_DURATION",
+    "EQUAL_RESPONSE",
     "FILL_BOX",
     "GEARBOX_PAIR_TUNINGS",
     "GEARBOX_TAGS",
@@ -59,6 +60,7 @@ __all__ = [
     "Point",
     "case_row",
     "choosing_path",
+    "equal_response_run",
     "format_rows",
     "gearbox_cases",
     "gearbox_tag",
@@ -100,6 +102,19 @@ EQUAL_DURATION = 0.10
 
 EQUAL_DURATION_ATTEMPTS = 2
 """How often :func:`equal_duration_run` asks the MIMO MPC again for the PID's speed phase."""
+
+EQUAL_RESPONSE = 0.10
+"""How much later than the PID's a kick-down's torque response (``torque_response_s``) may be and still be compared.
+
+A kick-down is judged by how soon the new gear's torque arrives as much as by its jerk: a reinstatement twice as
+long halves the slope of the rise, so a comparison at a later response would credit the MIMO MPC with a lower
+jerk it bought with the driver's wait (:func:`equal_response_run`)."""
+
+EQUAL_RESPONSE_ATTEMPTS = 2
+"""How often :func:`equal_response_run` asks the MIMO MPC again with a shorter reinstatement."""
+
+SHORTEST_REINSTATEMENT = 0.05
+"""The shortest reinstatement [s] :func:`equal_response_run` asks for (five samples of the 10 ms controller)."""
 
 EQUAL_DURATION_TORQUE_USE = 0.9
 """The largest share of the input torque the MIMO MPC's profile may ask for when :func:`equal_duration_run`
@@ -570,16 +585,24 @@ def gearbox_cases(gearbox: str = "zf-8hp70") -> list[tuple[str, str, ShiftType]]
     return ups + downs
 
 
-def _metrics(controller: str, scenario: ShiftScenario, duration: float = TARGET, torque_use: float | None = None
-             ) -> dict:
+def _metrics(controller: str, scenario: ShiftScenario, duration: float = TARGET, torque_use: float | None = None,
+             reinstatement: float | None = None) -> dict:
     from .experiments import evaluate
 
-    overrides = None if torque_use is None else {"torque_use": float(torque_use)}
+    overrides = {} if torque_use is None else {"torque_use": float(torque_use)}
+    if reinstatement is not None:
+        overrides["trajectory_reinstatement_time"] = float(reinstatement)
     try:
-        m = evaluate(controller, scenario, duration, overrides=overrides)
+        m = evaluate(controller, scenario, duration, overrides=overrides or None)
     except Exception as exc:  # a failure is a result of the table
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"}
     extra = {} if torque_use is None else {"torque_use": float(torque_use)}
+    if "torque_response_s" in m:
+        extra["torque_response_s"] = float(m["torque_response_s"])
+    kickdown = getattr(m["_controller"], "kickdown", None)
+    if kickdown is not None:  # the reinstatement the kick-down's path ran (asked or its default)
+        extra["reinstatement_s"] = float(kickdown.t_r)
+        extra["reinstatement_asked"] = reinstatement is not None
     return {**extra, "completed": bool(m["oncoming_locked"] and m["offgoing_released"]), "asked_s": float(duration),
             "speed_phase_s": float(m["speed_phase_s"]), "target_s": float(m["cost_target_s"]),
             "peak_jerk_mps3": float(m["peak_jerk_mps3"]), "clutch_energy_J": float(m["clutch_energy_J"]),
@@ -596,8 +619,9 @@ def verdict(row: Mapping) -> tuple[bool, str]:
     """Whether a case meets the target and, if not, why (one phrase).
 
     Met: the MIMO MPC completes without violation, solver failure or timeout, its speed phase is
-    within :data:`EQUAL_DURATION` of the PID's, and its peak jerk and clutch heat are at most
-    :data:`JERK_TARGET` and :data:`HEAT_TARGET` of the PID's.
+    within :data:`EQUAL_DURATION` of the PID's, a kick-down's torque response is at most
+    :data:`EQUAL_RESPONSE` later than the PID's (``response_in_time``), and its peak jerk and clutch heat are at
+    most :data:`JERK_TARGET` and :data:`HEAT_TARGET` of the PID's.
     """
     mpc, pid = row["mimo_mpc"], row["pid"]
     if "error" in mpc:
@@ -613,6 +637,8 @@ def verdict(row: Mapping) -> tuple[bool, str]:
     why = []
     if not row["equal_duration"]:
         why.append(f"speed phases differ {row['duration_ratio']:.2f} x")
+    if not row.get("response_in_time", True):
+        why.append(f"torque response {row['response_ratio']:.2f} x")
     if row["jerk_ratio"] > JERK_TARGET:
         why.append(f"jerk {row['jerk_ratio']:.2f} x")
     if row["heat_ratio"] > HEAT_TARGET:
@@ -641,7 +667,7 @@ def equal_duration_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
     last = mpc
     for _ in range(attempts):
         asked = last["asked_s"] * pid["speed_phase_s"] / last["speed_phase_s"]
-        again = _metrics("mimo_mpc", scenario, asked)
+        again = _metrics("mimo_mpc", scenario, asked, **_kept(last, "reinstatement"))
         if "error" in again or not _good(again):
             return None
         if _equal(again, pid):
@@ -667,8 +693,59 @@ def _with_more_torque(scenario: ShiftScenario, pid: Mapping, stretched: Mapping)
     u = min(EQUAL_DURATION_TORQUE_USE, u0 * stretched["speed_phase_s"] / pid["speed_phase_s"])
     if u <= u0:
         return None
-    again = _metrics("mimo_mpc", scenario, pid["speed_phase_s"], torque_use=u)
+    again = _metrics("mimo_mpc", scenario, pid["speed_phase_s"], torque_use=u, **_kept(stretched, "reinstatement"))
     return again if "error" not in again and _good(again) and _equal(again, pid) else None
+
+
+def _kept(m: Mapping, *what: str) -> dict:
+    """The ``_metrics`` keywords of ``m``'s run that a run asked again keeps (``torque_use``, ``reinstatement``)."""
+    out = {}
+    if "torque_use" in what and "torque_use" in m:
+        out["torque_use"] = m["torque_use"]
+    if "reinstatement" in what and m.get("reinstatement_asked"):
+        out["reinstatement"] = m["reinstatement_s"]
+    return out
+
+
+def _in_time(mpc: Mapping, pid: Mapping) -> bool:
+    return mpc["torque_response_s"] <= (1.0 + EQUAL_RESPONSE) * pid["torque_response_s"] + 1e-9
+
+
+def equal_response_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, attempts: int = EQUAL_RESPONSE_ATTEMPTS
+                       ) -> dict | None:
+    r"""The MIMO MPC's kick-down asked again with a shorter reinstatement, where its torque comes later than the PID's.
+
+    The kick-down's path carries the output torque's last rise to the new gear's level in its reinstatement
+    (``kickdown.REINSTATEMENT_TIME``, 0.45 s, against the PID's 0.15 s after its 0.2 s handover), so its torque
+    response (:func:`simulator.metrics.torque_response`) comes 0.25-0.35 s after the PID's at the same speed
+    phase, and its lower jerk is partly that wait.  The MIMO MPC is asked again, on the same tuning, duration and
+    torque share as ``mpc``, with the reinstatement :math:`t_r` shortened by a secant step on the response
+    (:math:`t_r' = t_r - (t_{resp} - t_{resp,PID})/\kappa`, :math:`\kappa = 1` first, then the slope of the last
+    two runs; at least :data:`SHORTEST_REINSTATEMENT`), at most ``attempts`` times, until its response is at
+    most :data:`EQUAL_RESPONSE` later than the PID's.  Returns that run's metrics, or None when it is not a
+    kick-down with both responses measured, no run got there or one failed.
+    """
+    key = "torque_response_s"
+    if not (_finite(mpc.get(key)) and _finite(pid.get(key)) and "reinstatement_s" in mpc) or _in_time(mpc, pid):
+        return None
+    last, slope = mpc, 1.0
+    for _ in range(attempts):
+        t_r = max(SHORTEST_REINSTATEMENT, last["reinstatement_s"] - (last[key] - pid[key]) / slope)
+        if abs(t_r - last["reinstatement_s"]) < 1e-9:
+            return None  # at the shortest already
+        again = _metrics("mimo_mpc", scenario, mpc["asked_s"], reinstatement=t_r, **_kept(mpc, "torque_use"))
+        if "error" in again or not _good(again) or not _finite(again.get(key)):
+            return None
+        if _in_time(again, pid):
+            return again
+        moved = (last[key] - again[key]) / (last["reinstatement_s"] - again["reinstatement_s"])
+        slope = moved if moved > 0.1 else 0.1
+        last = again
+    return None
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and math.isfinite(v)
 
 
 def _torque_use(scenario: ShiftScenario) -> float:
@@ -687,7 +764,9 @@ def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, 
 
     Where the MIMO MPC's and the PID's speed phases differ by more than :data:`EQUAL_DURATION`, the MIMO MPC
     is asked again for the PID's (:func:`equal_duration_run`): the row compares that run, and keeps the first
-    one as ``mimo_mpc_at_target``.
+    one as ``mimo_mpc_at_target``.  Where a kick-down's torque arrives more than :data:`EQUAL_RESPONSE` later
+    than the PID's, it is asked again with a shorter reinstatement (:func:`equal_response_run`), the run before
+    kept as ``mimo_mpc_later_response``; ``response_ratio`` and ``response_in_time`` are in every kick-down's row.
     """
     sc = scenario_of(from_gear, to_gear, point, gearbox)
     row = {"shift": f"{from_gear}->{to_gear}", "type": ShiftType(shift_type).value, "point": point.label(),
@@ -701,8 +780,18 @@ def case_row(from_gear: str, to_gear: str, shift_type: ShiftType, point: Point, 
             if again is not None:
                 row["mimo_mpc_at_target"], row["mimo_mpc"] = mpc, again
                 mpc = again
+        if _good(mpc) and pid["completed"] and _equal(mpc, pid):
+            prompt = equal_response_run(sc, pid, mpc)
+            if prompt is not None and not _equal(prompt, pid):  # the shorter rise moved the landing
+                prompt = equal_duration_run(sc, pid, prompt)
+            if prompt is not None and _in_time(prompt, pid):
+                row["mimo_mpc_later_response"], row["mimo_mpc"] = mpc, prompt
+                mpc = prompt
         row["duration_ratio"] = mpc["speed_phase_s"] / pid["speed_phase_s"]
         row["equal_duration"] = _equal(mpc, pid)
+        if _finite(mpc.get("torque_response_s")) and _finite(pid.get("torque_response_s")):
+            row["response_ratio"] = mpc["torque_response_s"] / pid["torque_response_s"]
+            row["response_in_time"] = _in_time(mpc, pid)
         row["jerk_ratio"] = mpc["peak_jerk_mps3"] / pid["peak_jerk_mps3"]
         row["heat_ratio"] = mpc["clutch_energy_J"] / pid["clutch_energy_J"]
         row["met"], row["why"] = verdict(row)
@@ -764,18 +853,21 @@ def _cell(m: Mapping) -> str:
         flags += f" EQ {m['asked_s']:.2f}"
     if "torque_use" in m:
         flags += f" u {m['torque_use']:.2f}"
+    if m.get("reinstatement_asked"):
+        flags += f" R {m['reinstatement_s']:.2f}"
     return (f"{m['speed_phase_s']:.2f} / {m['peak_jerk_mps3']:.1f} / {m['clutch_energy_J'] / 1e3:.2f}{flags}")
 
 
 def format_rows(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
     """The table: per case each controller's speed phase [s] / peak jerk [m/s^3] / heat [kJ] and flags, the
-    MIMO/PID ratios, the verdict."""
-    head = ["shift", "type", "point", *(c for c in CONTROLLERS), "target [s]", "MIMO/PID T", "jerk", "heat",
-            "target met", "ramp better than"]
+    MIMO/PID ratios (speed phase, a kick-down's torque response, peak jerk, heat), the verdict."""
+    head = ["shift", "type", "point", *(c for c in CONTROLLERS), "target [s]", "MIMO/PID T", "response", "jerk",
+            "heat", "target met", "ramp better than"]
     lines = []
     for r in rows:
-        ratio = (f"{r['duration_ratio']:.2f}", f"{r['jerk_ratio']:.2f}", f"{r['heat_ratio']:.2f}") \
-            if "jerk_ratio" in r else ("-", "-", "-")
+        response = f"{r['response_ratio']:.2f}" if "response_ratio" in r else "-"
+        ratio = (f"{r['duration_ratio']:.2f}", response, f"{r['jerk_ratio']:.2f}", f"{r['heat_ratio']:.2f}") \
+            if "jerk_ratio" in r else ("-", "-", "-", "-")
         tgt = r["mimo_mpc"].get("target_s", math.nan) if "mimo_mpc" in r else math.nan
         lines.append([r["shift"], r["type"], r["point"], *(_cell(r[c]) for c in CONTROLLERS), f"{tgt:.2f}", *ratio,
                       "yes" if r["met"] else f"no: {r['why']}", ", ".join(r["ramp_better_than"]) or "-"])

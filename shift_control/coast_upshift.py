@@ -322,9 +322,10 @@ def coast_upshift_path(plan: ShiftPlan, settings, trajectory, *, max_engine_torq
     dt
         Sample time [s].
     reinst_time
-        ``REINST`` duration [s]; default :data:`~shift_control.kickdown.REINSTATEMENT_TIME`.
+        ``REINST`` duration [s]; default the trajectory's ``reinstatement_time``, else
+        :data:`~shift_control.kickdown.REINSTATEMENT_TIME`.
     """
-    t_r = REINSTATEMENT_TIME if reinst_time is None else reinst_time
+    t_r = reinst_time if reinst_time is not None else (trajectory.reinstatement_time or REINSTATEMENT_TIME)
     off = _pack(plan.offgoing, params)
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 

@@ -572,9 +572,10 @@ def kickdown_path(plan: ShiftPlan, settings, trajectory, *, params=None, dt: flo
     dt
         Sample time [s].
     reinst_time
-        ``REINST`` duration [s]; default :class:`~shift_control.strategy.PhaseSettings`' .
+        ``REINST`` duration [s]; default the trajectory's ``reinstatement_time``, else
+        :data:`REINSTATEMENT_TIME`.
     """
-    t_r = REINSTATEMENT_TIME if reinst_time is None else reinst_time
+    t_r = reinst_time if reinst_time is not None else (trajectory.reinstatement_time or REINSTATEMENT_TIME)
     off = _pack(plan.offgoing, params)
     return KickDownPath(plan, max_cut_fraction=settings.max_cut_fraction, handover_time=trajectory.handover_time,
                         reinst_time=t_r, lead=actuator_lead(plan, params, dt), handover_factor=settings.handover_factor,

@@ -83,12 +83,19 @@ class TrajectorySettings:
         number :math:`q \\ge 2` for :func:`~controllers.profiles.front_loaded` with it (2: the
         smoothstep, zero slope at both ends; larger: more of the fall early, where the slip and
         so the heat per newton metre are largest).
+    reinstatement_time
+        ``REINST`` of a kick-down's or coast upshift's path [s] (:mod:`shift_control.kickdown`,
+        :mod:`shift_control.coast_upshift`): how long the engine's reinstatement carries the output
+        torque's last rise to the new gear's level after the oncoming clutch locked; None: the paths'
+        default :data:`~shift_control.kickdown.REINSTATEMENT_TIME`.  A shorter one delivers the new
+        gear's torque sooner (a kick-down's response) with a steeper rise.  Not used in a POUS.
     """
 
     handover_time: float = 0.12
     exponent: float = 4.0
     boost: bool = True
     path_exponent: float | None = None
+    reinstatement_time: float | None = None
 
     def __post_init__(self):
         _positive("handover_time", self.handover_time)
@@ -98,6 +105,8 @@ class TrajectorySettings:
                 self.path_exponent, (int, float)) or not self.path_exponent >= 2):
             raise TrajectoryError(f"trajectory setting path_exponent must be None or a number >= 2, found "
                                   f"{self.path_exponent!r}")
+        if self.reinstatement_time is not None:
+            _positive("reinstatement_time", self.reinstatement_time)
         if not isinstance(self.boost, bool):
             raise TrajectoryError(f"trajectory setting boost must be True or False, found {self.boost!r}")
 

@@ -59,6 +59,7 @@ __all__ = [
     "rms",
     "shift_time",
     "shift_window",
+    "torque_response",
     "vdv",
     "wd_frequency_response",
     "wd_sos",
@@ -425,6 +426,48 @@ def output_torque_dip(
     if during.size == 0:
         return math.nan
     return float(100.0 * max(0.0, float(np.max(1.0 - during / ref))))
+
+
+def torque_response(
+    time: Any,
+    torque: Any,
+    start: float,
+    *,
+    fraction: float = 0.9,
+    final_window_s: float = 0.2,
+) -> float:
+    r"""Time [s] from ``start`` until the output torque first covers ``fraction`` of its change to its final level.
+
+    .. math::
+        t_r = \min\{t \ge t_s : \sigma\,(T(t) - T_0) \ge f\,|T_\infty - T_0|\} - t_s,
+        \qquad \sigma = \operatorname{sgn}(T_\infty - T_0),
+
+    with :math:`T_0` the torque at ``start`` (interpolated), :math:`T_\infty` its time-mean over
+    the last ``final_window_s`` of the record and :math:`f` = ``fraction``.  The response of a
+    kick-down: from the shift command to the new gear's torque at the wheels (90 % of it by
+    default).  NaN when the torque does not change (:math:`T_\infty = T_0`) or never gets there
+    within the record.
+
+    Raises
+    ------
+    MetricsError
+        For a ``fraction`` outside (0, 1] or a non-positive ``final_window_s``.
+    """
+    t, y = _arrays(time, torque, "torque_response")
+    if not 0.0 < fraction <= 1.0:
+        raise MetricsError(f"torque_response: fraction must be in (0, 1], found {fraction!r}")
+    if not final_window_s > 0.0:
+        raise MetricsError(f"torque_response: final_window_s must be positive, found {final_window_s!r}")
+    start = float(start)
+    t_tail = max(t[-1] - float(final_window_s), t[0])
+    final = _integrate(t, y, (t_tail, t[-1])) / (t[-1] - t_tail) if t[-1] > t_tail else float(y[-1])
+    initial = float(interpolate(t, y, [start])[0])
+    change = final - initial
+    if change == 0.0 or not math.isfinite(change):
+        return math.nan
+    after = t >= start
+    reached = np.nonzero(after & (math.copysign(1.0, change) * (y - initial) >= fraction * abs(change)))[0]
+    return float(t[reached[0]] - start) if reached.size else math.nan
 
 
 def output_torque_loss(

@@ -25,6 +25,7 @@ from simulator.metrics import (
     phase_duration,
     shift_time,
     shift_window,
+    torque_response,
     vdv,
     wd_frequency_response,
     wd_sos,
@@ -362,3 +363,34 @@ def test_shift_metrics_flag_and_reason_must_agree():
         ShiftMetrics(nan, nan, nan, nan, nan, nan, nan, completed=False)
     with pytest.raises(MetricsError, match="a completed shift has no failure reason"):
         ShiftMetrics(1, 1, 1, 1, 1, 1, 1, failure_reason="x")
+
+
+def test_torque_response_of_a_cosine_rise_and_of_a_fall():
+    # a rise from 100 to 300 N m as (1 - cos)/2 over [1, 2] s reaches 90 % of the change at
+    # t = 1 + acos(1 - 2 * 0.9) / pi (= 1.795 s); a fall is measured the same way, by magnitude
+    t = np.linspace(0.0, 4.0, 40001)
+    r = np.clip(t - 1.0, 0.0, 1.0)
+    rise = 100.0 + 200.0 * 0.5 * (1.0 - np.cos(np.pi * r))
+    expected = math.acos(1.0 - 2.0 * 0.9) / math.pi
+    assert torque_response(t, rise, 0.5) == pytest.approx(0.5 + expected, abs=2e-4)
+    assert torque_response(t, 400.0 - rise, 0.5) == pytest.approx(0.5 + expected, abs=2e-4)
+    assert torque_response(t, rise, 0.5, fraction=0.5) == pytest.approx(1.0, abs=2e-4)
+    assert math.isnan(torque_response(t, np.full_like(t, 50.0), 0.5))  # no change, no response
+
+
+def test_torque_response_counts_from_its_start_only():
+    # a change over before the start is no response; one that starts later is timed from the start
+    t = np.linspace(0.0, 3.0, 3001)
+    step = np.where(t < 0.5, 0.0, 100.0)
+    assert math.isnan(torque_response(t, step, 1.0))
+    assert torque_response(t, step, 0.2) == pytest.approx(0.3, abs=1e-3)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"fraction": 0.0}, r"fraction must be in \(0, 1\], found 0.0"),
+    ({"fraction": 1.5}, "fraction must be in"),
+    ({"final_window_s": 0.0}, "final_window_s must be positive, found 0.0"),
+])
+def test_torque_response_refuses_bad_settings(kwargs, match):
+    with pytest.raises(MetricsError, match=match):
+        torque_response([0.0, 1.0], [0.0, 1.0], 0.0, **kwargs)

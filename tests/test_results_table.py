@@ -37,10 +37,16 @@ def _row(pid, mpc):
     (_m(0.40, jerk=0.1, heat=100.0, constraint_violations=3), False, "MIMO MPC violations (3)"),
     (_m(0.40, jerk=0.1, heat=100.0, completed=False), False, "MIMO MPC did not complete"),
     ({"error": "KickDownError: no flare"}, False, "MIMO MPC error: KickDownError"),
+    (_m(0.40, jerk=0.6, heat=700.0, torque_response_s=1.2), False, "torque response 1.20 x"),
+    (_m(0.40, jerk=0.6, heat=700.0, torque_response_s=1.1), True, ""),  # within EQUAL_RESPONSE
+    (_m(0.40, jerk=0.6, heat=700.0, torque_response_s=0.7), True, ""),  # sooner is never a miss
 ])
 def test_verdict_names_what_missed(mpc, met, why):
-    pid = _m(0.40)
+    pid = _m(0.40, torque_response_s=1.0) if "torque_response_s" in mpc else _m(0.40)
     row = _row(pid, mpc) if "error" not in mpc else {"pid": pid, "mimo_mpc": mpc}
+    if "torque_response_s" in mpc:
+        row["response_ratio"] = mpc["torque_response_s"] / pid["torque_response_s"]
+        row["response_in_time"] = R._in_time(mpc, pid)
     got_met, got_why = R.verdict(row)
     assert got_met is met
     assert got_why.startswith(why)
@@ -154,3 +160,64 @@ def test_the_seven_speed_2_1_coast_downshift_is_compared_at_the_pid_s_duration_w
     assert R._torque_use(R.scenario_of("2", "1", R.POINTS[ShiftType.PFDS][1])) < again["torque_use"]
     assert again["torque_use"] <= R.EQUAL_DURATION_TORQUE_USE
     assert row["equal_duration"] and R._good(again)
+
+
+def _kickdown(lock=0.6, slope=0.75, **extra):
+    """A ``_metrics`` of a kick-down whose torque response is ``lock + slope t_r``; records the reinstatements."""
+    asked = []
+
+    def fake(controller, scenario, duration=R.TARGET, torque_use=None, reinstatement=None):
+        t_r = 0.45 if reinstatement is None else reinstatement
+        asked.append(reinstatement)
+        return _m(0.40, asked=duration, torque_response_s=lock + slope * t_r, reinstatement_s=t_r,
+                  reinstatement_asked=reinstatement is not None, **extra)
+
+    return fake, asked
+
+
+def test_a_late_kick_down_is_asked_again_with_a_shorter_reinstatement(monkeypatch):
+    fake, asked = _kickdown()
+    monkeypatch.setattr(R, "_metrics", fake)
+    mpc, pid = fake("mimo_mpc", None), _m(0.40, torque_response_s=0.8)
+    asked.clear()
+    again = R.equal_response_run(None, pid, mpc)
+    assert again is not None and asked == [pytest.approx(0.45 - (0.9375 - 0.8))]  # one secant step of slope 1
+    assert again["torque_response_s"] <= (1 + R.EQUAL_RESPONSE) * 0.8
+    assert R._cell(again).endswith(f"R {asked[0]:.2f}") and not R._cell(mpc).endswith("R 0.45")
+
+
+def test_the_reinstatement_s_secant_takes_a_weak_slope_into_account(monkeypatch):
+    fake, asked = _kickdown(lock=0.5, slope=0.3)  # the response moves by 0.3 s per second of reinstatement
+    monkeypatch.setattr(R, "_metrics", fake)
+    mpc = fake("mimo_mpc", None)
+    asked.clear()
+    again = R.equal_response_run(None, _m(0.40, torque_response_s=0.55), mpc, attempts=3)
+    assert again is not None and len(asked) >= 2 and asked[-1] < asked[0]
+
+
+@pytest.mark.parametrize(("pid_response", "extra"), [
+    (0.2, {}),  # even the shortest reinstatement is later than the PID's: no run is kept
+    (0.8, {"constraint_violations": 1}),  # the prompt run violates a constraint
+])
+def test_equal_response_run_gives_up_without_a_clean_prompt_run(monkeypatch, pid_response, extra):
+    fake, _ = _kickdown(**extra)
+    monkeypatch.setattr(R, "_metrics", fake)
+    mpc = _m(0.40, torque_response_s=0.9375, reinstatement_s=0.45)
+    assert R.equal_response_run(None, _m(0.40, torque_response_s=pid_response), mpc, attempts=4) is None
+
+
+def test_a_shift_without_a_torque_response_is_not_asked_again(monkeypatch):
+    monkeypatch.setattr(R, "_metrics", lambda *a, **k: pytest.fail("no run expected"))
+    assert R.equal_response_run(None, _m(0.40), _m(0.40)) is None  # not a kick-down: no response measured
+    assert R.equal_response_run(None, _m(0.40, torque_response_s=1.0),
+                                _m(0.40, torque_response_s=1.05, reinstatement_s=0.45)) is None  # in time
+
+
+def test_the_5_4_kick_down_is_compared_at_the_pid_s_torque_response():
+    """The kick-down path's 0.45 s reinstatement lands the new gear's torque 0.3 s after the PID's."""
+    row = R.case_row("5", "4", ShiftType.PODS, R.POINTS[ShiftType.PODS][0])
+    late, prompt = row["mimo_mpc_later_response"], row["mimo_mpc"]
+    assert late["torque_response_s"] > 1.3 * row["pid"]["torque_response_s"] and late["reinstatement_s"] == 0.45
+    assert prompt["reinstatement_asked"] and prompt["reinstatement_s"] < 0.3
+    assert row["response_in_time"] and row["equal_duration"] and R._good(prompt)
+    assert prompt["peak_jerk_mps3"] > late["peak_jerk_mps3"]  # the steeper rise costs jerk

@@ -141,6 +141,8 @@ def test_speed_phase_drive_falls_to_the_new_gears_level():
     ({"exponent": 1.0}, "exponent"),
     ({"boost": 1}, "boost"),
     ({"path_exponent": 0.5}, "path_exponent"),
+    ({"reinstatement_time": 0.0}, "reinstatement_time must be a positive number, found 0.0"),
+    ({"reinstatement_time": float("nan")}, "reinstatement_time"),
 ])
 def test_bad_trajectory_settings(kwargs, match):
     with pytest.raises(TrajectoryError, match=match):
