@@ -266,6 +266,8 @@ class Comparison:
         """The metrics of every controller as an aligned plain-text table."""
         keys = ["speed_phase_s", "torque_phase_s", "shift_time_s", "peak_jerk_mps3", "rms_jerk_mps3", "vdv_mps175",
                 "clutch_energy_J", "output_torque_dip_pct", "constraint_violations", "solver_failures"]
+        if any("torque_response_s" in r.metrics for r in self.runs.values()):  # a kick-down's
+            keys.insert(3, "torque_response_s")
         head = f"{'metric':24s}" + "".join(f"{n:>12s}" for n in self.runs)
         lines = [head, "-" * len(head)]
         for k in keys:

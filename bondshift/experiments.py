@@ -43,10 +43,9 @@ Metrics added to those of :func:`~bondshift.scenarios.run_shift`
 ``speed_tracking_rms_rads``
     RMS of (profile - measured oncoming slip) over the speed phase, times the input speed
     per unit slip [rad/s] (closed-loop controllers only).
-``torque_response_s``
-    Power-on downshifts (kick-downs) only: the time from the shift's start (``PREP``) until the
-    half-shaft torque first covers 90 % of its rise to the new gear's level
-    (:func:`simulator.metrics.torque_response`): what the driver who pressed the pedal waits for.
+
+A kick-down's ``torque_response_s`` (what the driver who pressed the pedal waits for) comes with the
+metrics of :func:`~bondshift.scenarios.run_shift`.
 """
 
 from __future__ import annotations
@@ -238,7 +237,7 @@ def _speed_phase(run: ShiftRun) -> tuple[float, float] | None:
 
 def _extra_metrics(run: ShiftRun, controller) -> dict:
     """The metrics this module adds (see the module docstring)."""
-    from simulator.metrics import compute_metrics, jerk, peak_abs, torque_response, vdv
+    from simulator.metrics import compute_metrics, jerk, peak_abs, vdv
 
     res = run.results
     packs = run.scenario.params.gearbox.packs
@@ -277,8 +276,6 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
         out[k] = float(stats.get(k, math.nan))
     out["phase_timeouts"] = int(stats.get("phase_timeouts", 0))
     out["landing_replans"] = int(stats.get("landing_replans", 0))  # an overdue POUS landing re-planned (speed_laws)
-    if run.scenario.shift_type is ShiftType.PODS and phases:
-        out["torque_response_s"] = torque_response(t, res["tau_shaft"], min(ph.start for ph in phases))
     trace = getattr(controller, "trace", None)
     out["speed_tracking_rms_rads"] = _tracking_rms(controller) if trace else math.nan
     return out

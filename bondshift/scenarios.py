@@ -36,7 +36,7 @@ from shift_control.phases import ShiftType, classify_shift
 from shift_control.ramps import RampSettings, RampShiftController
 from simulator import FrictionSpec, HybridPlant, HybridSimulator, SimulationOutput
 from simulator.hybrid import IdealActuator
-from simulator.metrics import completion, compute_metrics
+from simulator.metrics import completion, compute_metrics, torque_response
 from simulator.results import Results
 
 __all__ = [
@@ -604,7 +604,9 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
     The default controller is the ramp baseline (:func:`ramp_controller`), which runs every
     shift type (TSS ramps for POUS and PFDS, STS ramps for PODS and PFUS).  The metrics'
     ``completed`` is false, with a ``failure_reason``, when a metric is not finite or the
-    oncoming element did not end locked (:func:`simulator.metrics.completion`).
+    oncoming element did not end locked (:func:`simulator.metrics.completion`).  A kick-down (PODS)
+    also has ``torque_response_s``: the time from the shift's start until the half-shaft torque first
+    covers 90 % of its rise to the new gear's level (:func:`simulator.metrics.torque_response`).
     """
     import gc
     import time
@@ -651,6 +653,9 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
         bounds=_bounds(scenario, plant),
     ).as_dict()
     metrics.update(completion(results, metrics, on))  # a shift whose oncoming element never locked is not completed
+    if scenario.shift_type is ShiftType.PODS and results.phases:  # a kick-down's response to the driver's pedal
+        metrics["torque_response_s"] = torque_response(results.time, results["tau_shaft"],
+                                                       min(p.start for p in results.phases))
     return ShiftRun(scenario, results, metrics, raw, wall)
 
 

@@ -209,3 +209,18 @@ def test_help_shows_the_units_in_brackets(capsys):
     assert code == 0
     for unit in ("shift [rpm]", "shift [N m]", "time [s]"):
         assert unit in text, unit
+
+
+def test_a_kick_down_reports_its_torque_response(tmp_path, capsys):
+    # the time from the shift command to 90 % of the new gear's torque: a PODS's metric, in the table and the JSON
+    code, out, err = run_main(capsys, "compare", "--from", "5", "--to", "4", "--speed", "2000", "--torque", "200",
+                              "--controllers", "ramp,pid", "--no-figures", "-o", str(tmp_path), "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    validate_metrics(doc)
+    for name in ("ramp", "pid"):
+        m = doc["controllers"][name]
+        assert m["shift_type"] == "PODS" and 0.0 < m["torque_response_s"] < 1.5
+        assert m["torque_response_s"] > m["speed_phase_s"]  # the new gear's torque comes after the lock
+    code, out, _ = run_main(capsys, "compare", "--controllers", "ramp", "--no-figures", "-o", str(tmp_path / "up"))
+    assert code == 0 and "torque_response_s" not in out  # an upshift has no such row
