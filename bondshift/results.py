@@ -717,7 +717,7 @@ def equal_response_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
 
     The kick-down's path carries the output torque's last rise to the new gear's level in its reinstatement
     (``kickdown.REINSTATEMENT_TIME``, 0.45 s, against the PID's 0.15 s after its 0.2 s handover), so its torque
-    response (:func:`simulator.metrics.torque_response`) comes 0.25-0.35 s after the PID's at the same speed
+    response (:func:`simulator.metrics.torque_response`) came 0.24-0.37 s after the PID's at the same speed
     phase, and its lower jerk is partly that wait.  The MIMO MPC is asked again, on the same tuning, duration and
     torque share as ``mpc``, with the reinstatement :math:`t_r` shortened by a secant step on the response
     (:math:`t_r' = t_r - (t_{resp} - t_{resp,PID})/\kappa`, :math:`\kappa = 1` first, then the slope of the last
