@@ -253,7 +253,10 @@ the output torque to the new gear's level (no clutch slips, so a longer rise cos
 other structural defaults of :class:`KickDownPath` (``release_time``, ``pre_cut``, ``fractions``), on the MIMO MPC's
 peak jerk of the 3 -> 2 and 5 -> 4 at both PODS points with ``mimo_mpc-pods``' weights: 0.6 s moved the 6 -> 5 at
 2000 rpm from 2.57 to 3.70 m/s^3; in an earlier form of the path (release 0.1 s, full pre-cut) 0.3 s moved the
-5 -> 4 at 2500 rpm from 2.61 to 2.83 and 0.15 s to 3.70."""
+5 -> 4 at 2500 rpm from 2.61 to 2.83 and 0.15 s to 3.70.  What the longer rise costs is the driver's wait: the
+new gear's torque arrives 0.24-0.37 s after the PID's (its reinstatement is the shared 0.15 s), so experiment 6
+compares a kick-down at the PID's torque response with a shorter one (``TrajectorySettings.reinstatement_time``,
+:func:`bondshift.results.equal_response_run`), where its jerk is 0.78-1.61 x the PID's."""
 
 RELEASE_MARGIN = 0.15
 """``PREP``: the offgoing clutch held 15 % above its break-loose point (the kiss fill of the oncoming clutch
