@@ -667,7 +667,7 @@ def equal_duration_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
     last = mpc
     for _ in range(attempts):
         asked = last["asked_s"] * pid["speed_phase_s"] / last["speed_phase_s"]
-        again = _metrics("mimo_mpc", scenario, asked, **_kept(last, "reinstatement"))
+        again = _metrics("mimo_mpc", scenario, asked, **_kept(last))
         if "error" in again or not _good(again):
             return None
         if _equal(again, pid):
@@ -693,16 +693,15 @@ def _with_more_torque(scenario: ShiftScenario, pid: Mapping, stretched: Mapping)
     u = min(EQUAL_DURATION_TORQUE_USE, u0 * stretched["speed_phase_s"] / pid["speed_phase_s"])
     if u <= u0:
         return None
-    again = _metrics("mimo_mpc", scenario, pid["speed_phase_s"], torque_use=u, **_kept(stretched, "reinstatement"))
+    again = _metrics("mimo_mpc", scenario, pid["speed_phase_s"], **{**_kept(stretched), "torque_use": u})
     return again if "error" not in again and _good(again) and _equal(again, pid) else None
 
 
-def _kept(m: Mapping, *what: str) -> dict:
-    """The ``_metrics`` keywords of ``m``'s run that a run asked again keeps (``torque_use``, ``reinstatement``)."""
-    out = {}
-    if "torque_use" in what and "torque_use" in m:
-        out["torque_use"] = m["torque_use"]
-    if "reinstatement" in what and m.get("reinstatement_asked"):
+def _kept(m: Mapping) -> dict:
+    """The ``_metrics`` keywords of what ``m``'s run was asked besides its duration (``torque_use``,
+    ``reinstatement``): a run asked again keeps them, and replaces the one it changes."""
+    out = {"torque_use": m["torque_use"]} if "torque_use" in m else {}
+    if m.get("reinstatement_asked"):
         out["reinstatement"] = m["reinstatement_s"]
     return out
 
@@ -733,7 +732,7 @@ def equal_response_run(scenario: ShiftScenario, pid: Mapping, mpc: Mapping, atte
         t_r = max(SHORTEST_REINSTATEMENT, last["reinstatement_s"] - (last[key] - pid[key]) / slope)
         if abs(t_r - last["reinstatement_s"]) < 1e-9:
             return None  # at the shortest already
-        again = _metrics("mimo_mpc", scenario, mpc["asked_s"], reinstatement=t_r, **_kept(mpc, "torque_use"))
+        again = _metrics("mimo_mpc", scenario, mpc["asked_s"], **{**_kept(mpc), "reinstatement": t_r})
         if "error" in again or not _good(again) or not _finite(again.get(key)):
             return None
         if _in_time(again, pid):

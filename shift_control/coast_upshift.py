@@ -71,6 +71,7 @@ from .kickdown import (
     _smooth,
     _State,
     actuator_lead,
+    reinstatement_time,
 )
 from .kickdown import _number as _kickdown_number
 from .strategy import ShiftPlan
@@ -325,7 +326,7 @@ def coast_upshift_path(plan: ShiftPlan, settings, trajectory, *, max_engine_torq
         ``REINST`` duration [s]; default the trajectory's ``reinstatement_time``, else
         :data:`~shift_control.kickdown.REINSTATEMENT_TIME`.
     """
-    t_r = reinst_time if reinst_time is not None else (trajectory.reinstatement_time or REINSTATEMENT_TIME)
+    t_r = reinstatement_time(trajectory, reinst_time)
     off = _pack(plan.offgoing, params)
     from gearbox_models.vehicle_parameters import DEFAULT_POWERTRAIN
 

@@ -59,7 +59,7 @@ import numpy as np
 
 from .strategy import ShiftPlan
 
-__all__ = ["KickDownError", "KickDownPath", "actuator_lead", "kickdown_path", "smoothstep"]
+__all__ = ["KickDownError", "KickDownPath", "actuator_lead", "kickdown_path", "reinstatement_time", "smoothstep"]
 
 
 class KickDownError(ValueError):
@@ -558,6 +558,14 @@ def actuator_lead(plan: ShiftPlan, params=None, dt: float = 0.01) -> float:
     return float(dt) * (int(lin.delay_steps) + 1.0 / (1.0 - float(lin.a)))
 
 
+def reinstatement_time(trajectory, reinst_time: float | None = None) -> float:
+    """``REINST`` of a path [s]: ``reinst_time`` when given, else the trajectory's ``reinstatement_time``, else
+    :data:`REINSTATEMENT_TIME` (the kick-down's and the coast upshift's paths)."""
+    if reinst_time is not None:
+        return float(reinst_time)
+    return float(trajectory.reinstatement_time or REINSTATEMENT_TIME)
+
+
 def kickdown_path(plan: ShiftPlan, settings, trajectory, *, params=None, dt: float = 0.01,
                   reinst_time: float | None = None) -> KickDownPath:
     """The :class:`KickDownPath` of a shift from the controller's settings groups.
@@ -578,7 +586,7 @@ def kickdown_path(plan: ShiftPlan, settings, trajectory, *, params=None, dt: flo
         ``REINST`` duration [s]; default the trajectory's ``reinstatement_time``, else
         :data:`REINSTATEMENT_TIME`.
     """
-    t_r = reinst_time if reinst_time is not None else (trajectory.reinstatement_time or REINSTATEMENT_TIME)
+    t_r = reinstatement_time(trajectory, reinst_time)
     off = _pack(plan.offgoing, params)
     return KickDownPath(plan, max_cut_fraction=settings.max_cut_fraction, handover_time=trajectory.handover_time,
                         reinst_time=t_r, lead=actuator_lead(plan, params, dt), handover_factor=settings.handover_factor,

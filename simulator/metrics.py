@@ -136,6 +136,11 @@ def _integrate(t: np.ndarray, y: np.ndarray, window: tuple[float, float] | None)
     return float(np.trapezoid(yy, tt))
 
 
+def _window_mean(t: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
+    """Time-mean of ``y`` over ``[a, b]`` (:func:`_integrate`), or its value at ``b`` when the window is empty."""
+    return _integrate(t, y, (a, b)) / (b - a) if b > a else float(interpolate(t, y, [b])[0])
+
+
 def peak_abs(time: Any, x: Any, window: tuple[float, float] | None = None) -> float:
     """``max |x(t)|`` over the samples with ``t`` in ``window`` (NaN if there are none)."""
     t, y = np.asarray(time, dtype=float), np.asarray(x, dtype=float)
@@ -415,11 +420,7 @@ def output_torque_dip(
     """
     t, y = _arrays(time, torque, "output_torque_dip")
     start, end = float(start), float(end)
-    a = max(start - float(reference_window_s), t[0])
-    if start > a:
-        ref = _integrate(t, y, (a, start)) / (start - a)
-    else:
-        ref = float(interpolate(t, y, [start])[0])
+    ref = _window_mean(t, y, max(start - float(reference_window_s), t[0]), start)
     if ref == 0 or not math.isfinite(ref):
         return math.nan
     during = y[(t >= start) & (t <= end)]
@@ -459,8 +460,7 @@ def torque_response(
     if not final_window_s > 0.0:
         raise MetricsError(f"torque_response: final_window_s must be positive, found {final_window_s!r}")
     start = float(start)
-    t_tail = max(t[-1] - float(final_window_s), t[0])
-    final = _integrate(t, y, (t_tail, t[-1])) / (t[-1] - t_tail) if t[-1] > t_tail else float(y[-1])
+    final = _window_mean(t, y, max(t[-1] - float(final_window_s), t[0]), float(t[-1]))
     initial = float(interpolate(t, y, [start])[0])
     change = final - initial
     if change == 0.0 or not math.isfinite(change):
@@ -493,8 +493,7 @@ def output_torque_loss(
     """
     t, y = _arrays(time, torque, "output_torque_loss")
     start, end = float(start), float(end)
-    a = max(start - float(reference_window_s), t[0])
-    ref = _integrate(t, y, (a, start)) / (start - a) if start > a else float(interpolate(t, y, [start])[0])
+    ref = _window_mean(t, y, max(start - float(reference_window_s), t[0]), start)
     during = y[(t >= start) & (t <= end)]
     if during.size == 0 or not math.isfinite(ref):
         return math.nan
