@@ -33,7 +33,9 @@ from dataclasses import replace
 from gearbox_models.actuator import DEFAULT_ACTUATOR, HydraulicActuator
 from shift_control.actuator_adaptation import LagCompensatingController
 from shift_control.adaptation import AdaptationRules, AdaptationState, cell_key, load_state
+from shift_control.cell_prior import ShiftElements
 from shift_control.estimation import EstimatingController, EstimatorModel, EstimatorSettings, FrictionTorqueEstimator
+from shift_control.phases import manipulated_clutch
 
 from .files import atomic_output
 from .scenarios import GEARBOX_PREFIX, ShiftScenario, final_locked, gear_numbers, output_speed_signal, run_shift
@@ -304,7 +306,9 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
     nominal_view = tcu_view(plant)
     key = cell_key(plant.from_gear, plant.to_gear, told, plant.engine_speed_rpm,  # the TCU's own signal
                    shift_type=nominal_view.shift_type.value)
-    cell = state.cell(key)
+    elements = shift_elements(plan_for(nominal_view))
+    start = state.start(key, elements)
+    cell = start.cell
     full = _full_load(nominal_view)
     pedal = plant.pedal  # the driver's
     power_on = nominal_view.shift_type.power_on
@@ -344,7 +348,14 @@ def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration
     m["_lag"] = ctl.identify(DEFAULT_ACTUATOR.dead_time, max_capacity=act.max_capacity,
                              max_step=act.k_torque * DEFAULT_ACTUATOR.rate_limit * plant.dt)
     m["pedal_moved"] = ctl.pedal_moved
+    m["_elements"], m["_start"] = elements, start
     return m, ctl.observation(), key
+
+
+def shift_elements(plan) -> ShiftElements:
+    """The clutches of a planned shift, as the adaptation records them (the acting one: the speed phase's)."""
+    return ShiftElements(plan.oncoming, plan.offgoing, manipulated_clutch(plan.shift_type, plan.oncoming,
+                                                                          plan.offgoing))
 
 
 def _full_load(scenario: ShiftScenario) -> float:
@@ -436,14 +447,16 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
         m, obs, key = _one_shift(kind, plant, state if adapt else AdaptationState(gearbox=gearbox), duration, base,
                                  noise, changes.get(i + 1), pedal_sensor)
         row = _row(m)
+        start = m["_start"]
         row.update(index=i + 1, friction_scale=plant.friction_scale, cell_key=key,
+                   start={"learnt": start.learnt, "from": dict(start.sources)},
                    estimate={"torque_bias": obs.torque_bias, "friction_gain": obs.friction_gain,
                              "fill_delay_s": obs.fill_delay_s, "flare_rpm": obs.flare_rpm,
                              "time_constant_s": m["_lag"].time_constant_s if m["_lag"].identified else None,
                              "disturbed": obs.disturbed,
                              "pedal_moved": m["pedal_moved"]})
         if adapt:
-            rep = state.update(key, obs, m["_lag"])
+            rep = state.update(key, obs, m["_lag"], m["_elements"])
             row["update"] = {"accepted": rep.accepted, "reason": rep.reason, "kept": list(rep.kept),
                              "weight": rep.weight}
             row["cell"] = {k: v for k, v in vars(rep.after).items()}
@@ -461,6 +474,15 @@ def document(result: Mapping) -> dict:
     doc = {k: v for k, v in result.items() if k != "state"}
     doc["shifts"] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in result["shifts"]]
     return doc
+
+
+def start_line(row: Mapping) -> str:
+    """One line saying which learnt cells a shift's new cell started from (``row`` of :func:`run_sequence`)."""
+    by: dict[str, list[str]] = {}
+    for quantity, source in row["start"]["from"].items():
+        by.setdefault(source, []).append(quantity)
+    parts = "; ".join(f"{', '.join(q)} from {source}" for source, q in by.items())
+    return f"shift {row['index']} starts its new cell {row['cell_key']} from what the learnt cells know: {parts}"
 
 
 def run_command(shift: str, kind: str, vary: Sequence[str], shifts: int, adapt: bool, state_path: str | None,
@@ -499,6 +521,7 @@ def run_command(shift: str, kind: str, vary: Sequence[str], shifts: int, adapt: 
              f"adaptation {'on' if adapt else 'off'}; "
              f"nominal: peak jerk {nom['peak_jerk_mps3']:.2f} m/s^3, clutch energy {nom['clutch_energy_J']:.0f} J",
              " #  done  jerk pk  jerk/nom  E_cl [J]  E/nom  viol  timeouts  beta^   mu^   learnt"]
+    lines[1:1] = [start_line(r) for r in result["shifts"] if r["start"]["from"]]
     for r in result["shifts"]:
         upd = r.get("update", {})
         lines.append(f"{r['index']:2d}  {'yes' if r['completed'] else 'no ':>4}  {r['peak_jerk_mps3']:7.2f}  "
@@ -671,7 +694,7 @@ def convergence_figure(path, variations: Mapping[str, float] | None = None):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m bondshift.adapt [--markdown] [--shifts N] [--figure PATH] [--types]``: experiment 5."""
+    """``python -m bondshift.adapt [--markdown] [--shifts N] [--figure PATH] [--types | --transfer]``: experiment 5."""
     import argparse
     import datetime
     import sys
@@ -685,10 +708,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--convergence", default="docs/img/adapt_convergence.png")
     ap.add_argument("--types", action="store_true", help="the second table only: one shift of each type "
                     "(TYPE_SHIFTS x TYPE_VARIATIONS, 5 shifts)")
+    ap.add_argument("--transfer", action="store_true", help="the third table only: the first shift of a cell after "
+                    "other cells learnt its packs (bondshift.adapt_transfer)")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    if args.transfer:
+        from .adapt_transfer import transfer_experiment, transfer_summary
+
+        rows = transfer_experiment(progress=say)
+        print(transfer_summary(rows, markdown=args.markdown))
+        for r in rows:
+            print(f"{r['case']}, {r['variation']}, {r['controller']}: own jerk/nom "
+                  + " ".join(f"{x['peak_jerk_mps3'] / r['nominal']['peak_jerk_mps3']:.2f}" for x in r["own"]))
+        print(f"wall {time.perf_counter() - t0:.0f} s; {machine_note()}")
+        return 0
     if args.types:
         rows = type_experiment(args.shifts or 5, progress=say)
         print(summary(rows, markdown=args.markdown))

@@ -28,6 +28,12 @@ input torque and the engine speed in bands).  A cell holds (:class:`CellState`):
     the hydraulics rather than of the operating point, kept per cell so that every shift learns its
     own elements' circuit.
 
+A cell also records the clutches of its shift (``oncoming_clutch``, ``offgoing_clutch``,
+``acting_clutch``), how many shifts it ``accepted`` and the weight its estimates were learnt
+with (``estimate_weight``): a cell never learnt starts from what the learnt cells know of its
+shift, its packs and its engine (:mod:`shift_control.cell_prior`, :meth:`AdaptationState.start`),
+not from the nominal values.
+
 Update rules (:class:`AdaptationRules`), per quantity :math:`x` with the observed :math:`x_o`:
 
 .. math::
@@ -78,6 +84,7 @@ from pathlib import Path
 from gearbox_models.actuator import DEFAULT_ACTUATOR
 
 from .actuator_adaptation import TimeConstantEstimate
+from .cell_prior import CellPrior, ShiftElements, prior_cell
 from .errors import ShiftControlError
 from .estimation import ShiftObservation
 
@@ -94,15 +101,20 @@ __all__ = [
 ]
 
 FORMAT = "bondshift.adaptation"
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """Version of the file's layout; a file of another version is refused (no silent migration).
 
-Schema 2 added ``time_constant_s`` to every cell, schema 3 ``friction_trend`` and ``friction_last``."""
+Schema 2 added ``time_constant_s`` to every cell, schema 3 ``friction_trend`` and ``friction_last``, schema 4
+``oncoming_clutch``, ``offgoing_clutch``, ``acting_clutch``, ``accepted`` and ``estimate_weight``."""
 
+_ELEMENT_KEYS = ("the keys 'oncoming_clutch', 'offgoing_clutch', 'acting_clutch', 'accepted' and 'estimate_weight' "
+                 "(what a new cell learns from) to every cell")
 _SCHEMA_CHANGES = {
     1: "schema 2 added the key 'time_constant_s' (the actuator's learnt time constant) to every cell, schema 3 "
-       "'friction_trend' and 'friction_last'",
-    2: "schema 3 added the keys 'friction_trend' and 'friction_last' (the friction gain's drift) to every cell"}
+       "'friction_trend' and 'friction_last', schema 4 " + _ELEMENT_KEYS,
+    2: "schema 3 added the keys 'friction_trend' and 'friction_last' (the friction gain's drift) to every cell, "
+       "schema 4 " + _ELEMENT_KEYS,
+    3: "schema 4 added " + _ELEMENT_KEYS}
 
 TORQUE_BAND = 50.0
 """Width of a cell's input-torque band [N m]."""
@@ -131,14 +143,17 @@ def cell_key(from_gear: str, to_gear: str, input_torque: float, engine_speed_rpm
     return f"{from_gear}-{to_gear}{kind}@{tq:g}Nm@{sp:g}rpm"
 
 
+_ELEMENT_FIELDS = ("oncoming_clutch", "offgoing_clutch", "acting_clutch")
 _QUANTITIES = ("torque_bias", "friction_gain", "offgoing_gain", "fill_offset_s", "handover_offset_s",
                "time_constant_s", "friction_trend", "friction_last")
 
 
 @dataclass(frozen=True)
 class CellState:
-    """What one cell has learnt (see the module docstring); ``shifts`` that taught its estimates, ``rejected`` refused
-    (a shift that taught only its measured quantities counts in neither)."""
+    """What one cell has learnt (see the module docstring); ``shifts`` that taught its estimates, ``rejected`` refused,
+    ``accepted`` every shift that taught something (its measured quantities at least), ``estimate_weight`` the summed
+    weight its estimates were learnt with (1 per converged shift, the weak weight per weak one, 0 when kept); the
+    clutches of its shift (element names, ``""`` until a shift told them)."""
 
     torque_bias: float = 1.0
     friction_gain: float = 1.0
@@ -150,6 +165,11 @@ class CellState:
     friction_last: float = 1.0
     shifts: int = 0
     rejected: int = 0
+    accepted: int = 0
+    estimate_weight: float = 0.0
+    oncoming_clutch: str = ""
+    offgoing_clutch: str = ""
+    acting_clutch: str = ""
 
 
 @dataclass(frozen=True)
@@ -310,7 +330,17 @@ class AdaptationState:
         """The state of ``key`` (a fresh :class:`CellState` when never learnt)."""
         return self.cells.get(key, CellState())
 
-    def update(self, key: str, obs: ShiftObservation, lag: TimeConstantEstimate | None = None) -> UpdateReport:
+    def start(self, key: str, elements: ShiftElements | None = None) -> CellPrior:
+        """Where the coming shift of cell ``key`` starts: the cell when learnt, else the prior the learnt cells give
+        (:func:`shift_control.cell_prior.prior_cell`; ``elements`` are the shift's clutches, None: only cells of the
+        same shift are used)."""
+        if elements is not None and not isinstance(elements, ShiftElements):
+            raise AdaptationError(f"elements must be ShiftElements or None, found {type(elements).__name__}")
+        return prior_cell(self.cells, key, elements, CellState(), (TORQUE_BAND, SPEED_BAND),
+                          self.rules.bounds["offgoing_gain"][0])
+
+    def update(self, key: str, obs: ShiftObservation, lag: TimeConstantEstimate | None = None,
+               elements: ShiftElements | None = None) -> UpdateReport:
         """Learn from one shift's observation (bounded steps; disturbed or outlier shifts rejected).
 
         ``lag`` is the actuator time constant the shift identified (None: not measured, kept).
@@ -323,12 +353,16 @@ class AdaptationState:
         the flare, the time constant) is learnt in every accepted shift.  Only a shift whose
         estimates both converged counts in ``shifts`` (the cell's uncertainty of them,
         :meth:`AdaptationRules.cell_std`).
+        A cell never learnt steps from its prior (:meth:`start`, with ``elements``, which the cell then records).
         """
         if not isinstance(obs, ShiftObservation):
             raise AdaptationError(f"observation must be a ShiftObservation, found {type(obs).__name__}")
         if lag is not None and not isinstance(lag, TimeConstantEstimate):
             raise AdaptationError(f"lag must be a TimeConstantEstimate or None, found {type(lag).__name__}")
-        r, before = self.rules, self.cell(key)
+        r, before = self.rules, self.start(key, elements).cell
+        if elements is not None:
+            before = replace(before, oncoming_clutch=elements.oncoming, offgoing_clutch=elements.offgoing,
+                             acting_clutch=elements.acting)
         unconverged = self._unconverged(obs)
         refusal = self._refusal(before, obs, unconverged) or self._lag_rejection(before, lag)
         if refusal:
@@ -358,7 +392,8 @@ class AdaptationState:
         new["fill_offset_s"] = fill
         new["time_constant_s"] = self._lag_step(before, lag) if self._lag_usable(lag) else before.time_constant_s
         converged = not unconverged and weight == 1.0
-        after = replace(before, **new, shifts=before.shifts + (1 if converged else 0))
+        after = replace(before, **new, shifts=before.shifts + (1 if converged else 0), accepted=before.accepted + 1,
+                        estimate_weight=before.estimate_weight + (0.0 if unconverged else weight))
         self.cells[key] = after
         kept = ("torque_bias", "friction_gain") if unconverged else ()
         if unconverged:
@@ -496,7 +531,7 @@ class AdaptationState:
             if set(value) != names:
                 raise AdaptationError(f"{where}: keys must be {sorted(names)}; missing {sorted(names - set(value))}, "
                                       f"unknown {sorted(set(value) - names)}")
-            for n in ("shifts", "rejected"):
+            for n in ("shifts", "rejected", "accepted"):
                 v = value[n]
                 if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                     raise AdaptationError(f"{where}.{n} must be an integer >= 0, found {v!r}")
@@ -508,7 +543,15 @@ class AdaptationState:
                 if not lo <= v <= hi:
                     raise AdaptationError(f"{where}.{n} = {v!r} is outside the bounds [{lo:g}, {hi:g}] the "
                                           f"adaptation allows; refused, not clipped")
-            out[key] = CellState(**{n: (float(value[n]) if n in _QUANTITIES else value[n]) for n in names})
+            v = value["estimate_weight"]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise AdaptationError(f"{where}.estimate_weight must be a finite number >= 0, found {v!r}")
+            for n in _ELEMENT_FIELDS:
+                if not isinstance(value[n], str):
+                    raise AdaptationError(f"{where}.{n} must be an element name (a string, '' when not known), "
+                                          f"found {value[n]!r}")
+            out[key] = CellState(**{n: (float(value[n]) if n in (*_QUANTITIES, "estimate_weight") else value[n])
+                                    for n in names})
         return cls(gearbox=gearbox, cells=out, rules=rules)
 
 
