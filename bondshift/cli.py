@@ -450,6 +450,8 @@ def tune(
     ] = None,
     every: Annotated[bool, typer.Option("--all", help="Every shift between neighbouring gears, up and down, each "
                                         "power-on and power-off, at its type's two points: one file each.")] = False,
+    skips: Annotated[bool, typer.Option("--skips", help="With --all: also every shift that skips gears and one "
+                                        "element swap makes (e.g. 7-5), up and down.")] = False,
     workers: Annotated[int, typer.Option("--workers", help="With --all: Dask worker processes of a LocalCluster "
                                          "(1: in this process).")] = 1,
     scheduler: Annotated[str | None, typer.Option("--scheduler", help="With --all: a running Dask scheduler "
@@ -466,7 +468,8 @@ def tune(
     Examples: `bondshift tune -c mimo_mpc --shift 6-7 --gearbox zf-8hp70`,
     `bondshift tune -c pid --shift 5-4 --type PFDS --point 1500:coast --evaluations 40`,
     `bondshift tune -c mimo_mpc --shift 1-2 --gearbox my-gearbox.toml --write my-1-2.toml`,
-    `bondshift tune -c mimo_mpc --gearbox my-gearbox.toml --all --write tunings/` (then `--calibration tunings/`)
+    `bondshift tune -c mimo_mpc --gearbox my-gearbox.toml --all --write tunings/` (then `--calibration tunings/`),
+    `bondshift tune -c pid --all --skips --write tunings/` (the shifts that skip gears too)
     """
     import json
 
@@ -477,8 +480,10 @@ def tune(
         if given:
             _usage_error(f"--all tunes every shift at its type's points; leave out {' and '.join(given)}")
         typer.echo(run_tune_all(controller, gearbox, write or ".", screen, evaluations, as_json, workers=workers,
-                                scheduler=scheduler))
+                                scheduler=scheduler, skips=skips))
         return
+    if skips:
+        _usage_error("--skips adds the shifts that skip gears to --all; one shift is named by --shift")
     if workers != 1 or scheduler is not None:
         _usage_error("--workers and --scheduler spread the shifts of --all; one shift's search runs in this process")
 

@@ -30,8 +30,8 @@ from shift_control.phases import ShiftType
 
 from .results import BASE_TUNINGS, POINTS, Point
 
-__all__ = ["TUNABLE", "TuneError", "TuneRequest", "all_requests", "parse_point", "run_tune", "tune_request",
-           "tuning_file_text"]
+__all__ = ["TUNABLE", "TuneError", "TuneRequest", "all_requests", "parse_point", "run_tune", "skip_shifts",
+           "tune_request", "tuning_file_text"]
 
 TUNABLE = tuple(BASE_TUNINGS[ShiftType.POUS])
 """The controller ids a shift's tuning exists for (``pid``, ``mimo_mpc``): those with a base tuning in every type."""
@@ -389,12 +389,14 @@ ALL_TYPES = {True: (ShiftType.POUS, ShiftType.PFUS), False: (ShiftType.PODS, Shi
 """The types a tuning of every shift covers per direction (upshift: True): power-on and power-off."""
 
 
-def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16,
-                 max_evaluations: int = 80) -> tuple[list[TuneRequest], list[str]]:
+def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_evaluations: int = 80,
+                 skips: bool = False) -> tuple[list[TuneRequest], list[str]]:
     """The requests of ``tune --all``: every shift between neighbouring forward gears, up and down, in both types.
 
-    Each at its type's two operating points (:data:`bondshift.results.POINTS`).  A shift the request's checks
-    refuse (not a single swap, a torque the engine cannot hold through it) is left out with its reason.
+    With ``skips`` also every shift that skips gears and is a single swap (:func:`skip_shifts`: the seven-speed's
+    7 -> 5, the 8HP's 8 -> 6), in gear order after the neighbouring ones.  Each at its type's two operating points
+    (:data:`bondshift.results.POINTS`).  A shift the request's checks refuse (not a single swap, a torque the engine
+    cannot hold through it) is left out with its reason.
 
     Returns
     -------
@@ -411,19 +413,43 @@ def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16,
     problems = _request_problems(controller, n_screen, max_evaluations)
     if problems:  # the same for every shift: the request itself is wrong
         raise TuneError("; ".join(problems))
-    gears = list(as_gearbox(gearbox or None).forward_gears)
+    gb = as_gearbox(gearbox or None)
+    gears = list(gb.forward_gears)
+    pairs = [p for a, b in itertools.pairwise(gears) for p in ((a, b), (b, a))]
+    if skips:
+        pairs += skip_shifts(gb)
     requests, skipped = [], []
-    for a, b in itertools.pairwise(gears):
-        for x, y in ((a, b), (b, a)):
-            for kind in ALL_TYPES[x == a]:
-                try:
-                    requests.append(tune_request(controller, f"{x}-{y}", shift_type=kind.value, gearbox=gearbox,
-                                                 n_screen=n_screen, max_evaluations=max_evaluations))
-                except TuneError as exc:
-                    skipped.append(f"{x}-{y} {kind.value}: {exc}")
-                except ValueError as exc:  # the gearbox's: not a single swap
-                    skipped.append(f"{x}-{y} {kind.value}: {' '.join(str(exc).split())}")
+    for x, y in pairs:
+        for kind in ALL_TYPES[gears.index(x) < gears.index(y)]:
+            try:
+                requests.append(tune_request(controller, f"{x}-{y}", shift_type=kind.value, gearbox=gearbox,
+                                             n_screen=n_screen, max_evaluations=max_evaluations))
+            except TuneError as exc:
+                skipped.append(f"{x}-{y} {kind.value}: {exc}")
+            except ValueError as exc:  # the gearbox's: not a single swap
+                skipped.append(f"{x}-{y} {kind.value}: {' '.join(str(exc).split())}")
     return requests, skipped
+
+
+def skip_shifts(gearbox) -> list[tuple[str, str]]:
+    """Every shift of ``gearbox`` (a :class:`~gearbox_models.gearbox.Gearbox`) between forward gears that are not
+    neighbours and that one element swap makes (:func:`gearbox_models.shift_table.shift_elements_of_shift`), as
+    ``(from, to)`` in gear order: the upshifts of each gear, then its downshifts."""
+    from gearbox_models.shift_table import shift_elements_of_shift
+
+    gears = list(gearbox.forward_gears)
+    out = []
+    for i, a in enumerate(gears):
+        for j, b in enumerate(gears):
+            if abs(i - j) < 2:
+                continue
+            try:
+                shift_elements_of_shift(a, b, gearbox)
+            except ValueError:  # two or more swaps: not a shift one clutch-to-clutch handover makes
+                continue
+            out.append((a, b))
+    return sorted(out, key=lambda p: (gears.index(p[0]), gears.index(p[1]) < gears.index(p[0]),
+                                      abs(gears.index(p[1]) - gears.index(p[0]))))
 
 
 def _tune_task(req: TuneRequest) -> dict:
@@ -432,8 +458,10 @@ def _tune_task(req: TuneRequest) -> dict:
 
 
 def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_evaluations: int,
-                 as_json: bool, *, workers: int = 1, scheduler: str | None = None) -> str:
+                 as_json: bool, *, workers: int = 1, scheduler: str | None = None, skips: bool = False) -> str:
     """``bondshift tune --all``: every request of :func:`all_requests` run and written into ``folder``.
+
+    ``skips``: the shifts that skip gears too (``--all --skips``).
 
     With ``workers`` > 1 the requests run on a Dask ``LocalCluster`` of that many single-threaded worker
     processes, with ``scheduler`` (``tcp://HOST:PORT``) on an existing cluster (its workers must see the
@@ -444,7 +472,8 @@ def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_
     """
     import json
 
-    requests, skipped = all_requests(controller, gearbox=gearbox, n_screen=n_screen, max_evaluations=max_evaluations)
+    requests, skipped = all_requests(controller, gearbox=gearbox, n_screen=n_screen, max_evaluations=max_evaluations,
+                                     skips=skips)
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise TuneError(f"--write {folder}: with --all it is a folder for one file per shift, found a file")

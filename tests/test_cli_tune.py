@@ -396,3 +396,43 @@ def test_tune_all_leaves_out_a_shift_whose_search_fails_and_goes_on(tuned_folder
     assert out["skipped"] == ["2-3 PFUS: the best pid settings ... do not complete the shift at 2500 rpm / -20 N m: it "
                               "never locked"]
     assert not (tmp_path / "t" / "pid-simpson-3-pfus-2-3.toml").exists()
+
+
+def test_skip_shifts_are_the_single_swaps_between_gears_that_are_not_neighbours():
+    """Against the shift table directly: every other pair of forward gears needs two or more swaps."""
+    from bondshift.tune_command import skip_shifts
+    from gearbox_models.gearboxes import as_gearbox
+    from gearbox_models.shift_table import shift_elements_of_shift
+
+    for name, some in (("seven-speed", ("7", "5")), ("zf-8hp70", ("8", "6"))):
+        gb = as_gearbox(name)
+        gears = list(gb.forward_gears)
+        found = skip_shifts(gb)
+        assert some in found and len(set(found)) == len(found)
+        for a in gears:
+            for b in gears:
+                if abs(gears.index(a) - gears.index(b)) < 2:
+                    assert (a, b) not in found
+                    continue
+                try:
+                    shift_elements_of_shift(a, b, gb)
+                    single = True
+                except ValueError:
+                    single = False
+                assert ((a, b) in found) == single, (name, a, b)
+
+
+def test_all_with_skips_adds_the_skip_shifts_and_says_which_cannot_run_at_the_type_points():
+    from bondshift.tune_command import all_requests
+
+    plain, _ = all_requests("pid")
+    more, left_out = all_requests("pid", skips=True)
+    keys = [r.key for r in more]
+    assert keys[:len(plain)] == [r.key for r in plain]  # the neighbouring shifts first, as before
+    assert {"pid-seven-speed-pods-7-5", "pid-seven-speed-pfds-7-5", "pid-seven-speed-pous-5-7"} <= set(keys)
+    assert any(line.startswith("7-2 PODS: interlock: the engine would turn at") for line in left_out)
+
+
+def test_skips_without_all_is_a_usage_error(capsys):
+    assert main(["tune", "--shift", "7-5", "--skips"]) == 2
+    assert "--skips adds the shifts that skip gears to --all" in capsys.readouterr().err
