@@ -423,7 +423,7 @@ def adapt(
                            speed=speed, torque=torque, pedal=pedal, gearbox=gearbox))
 
 
-TUNABLE_IDS = ("pid", "mimo_mpc")
+TUNABLE_IDS = ("pid", "mpc", "mimo_mpc")
 """The ids ``tune --help`` names (``bondshift.tune_command.TUNABLE``, compared by the startup test)."""
 
 

@@ -28,13 +28,15 @@ from pathlib import Path
 
 from shift_control.phases import ShiftType
 
-from .results import BASE_TUNINGS, POINTS, Point
+from .results import POINTS, Point
 
 __all__ = ["TUNABLE", "TuneError", "TuneRequest", "all_requests", "parse_point", "run_tune", "skip_shifts",
            "tune_request", "tuning_file_text"]
 
-TUNABLE = tuple(BASE_TUNINGS[ShiftType.POUS])
-"""The controller ids a shift's tuning exists for (``pid``, ``mimo_mpc``): those with a base tuning in every type."""
+TUNABLE = ("pid", "mpc", "mimo_mpc")
+"""The controller ids ``bondshift tune`` searches: those with a shipped tuning in every type to start from (the
+pair tunings' :data:`~bondshift.results.BASE_TUNINGS` for ``pid`` and ``mimo_mpc``, the type tunings for the SISO
+``mpc``; the ramp has no search)."""
 
 
 USER_NOTE = ("# Written by bondshift tune; apply it with bondshift simulate --calibration FILE or bondshift compare "
@@ -53,7 +55,7 @@ class TuneRequest:
     Attributes
     ----------
     controller
-        ``pid`` or ``mimo_mpc`` (:data:`TUNABLE`).
+        ``pid``, ``mpc`` or ``mimo_mpc`` (:data:`TUNABLE`).
     from_gear, to_gear
         The shift.
     shift_type
@@ -116,8 +118,8 @@ def _request_problems(controller: str, n_screen: int, max_evaluations: int) -> l
     """What is wrong with the parts of a request that every shift shares: the controller and the search budget."""
     problems = []
     if controller not in TUNABLE:
-        problems.append(f"-c {controller!r}: tunings exist for {' and '.join(TUNABLE)} (the ramp has no search; the "
-                        "SISO mpc has type tunings only, python -m bondshift.results --tune mpc TYPE)")
+        problems.append(f"-c {controller!r}: tunings exist for {', '.join(TUNABLE[:-1])} and {TUNABLE[-1]} (the ramp "
+                        "has no search)")
     for name, v, lo in (("--screen", n_screen, 1), ("--evaluations", max_evaluations, 1)):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             problems.append(f"{name} must be an integer >= {lo}, found {v!r}")

@@ -106,8 +106,7 @@ def test_the_type_tunings_cover_their_types_only():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"controller": "ramp"}, r"-c 'ramp': tunings exist for pid and mimo_mpc"),
-    ({"controller": "mpc"}, r"the SISO mpc has type tunings only"),
+    ({"controller": "ramp"}, r"-c 'ramp': tunings exist for pid, mpc and mimo_mpc \(the ramp has no search\)"),
     ({"shift": "34"}, r"--shift: a shift is written FROM-TO"),
     ({"shift_type": "POUX"}, r"--type 'POUX': expected one of POUS, PODS, PFUS, PFDS"),
     ({"shift": "4-3", "shift_type": "POUS"}, r"--type POUS: the shift 4-3 is a downshift, POUS an upshift"),
@@ -349,7 +348,7 @@ def test_a_drive_from_standstill_takes_a_folder_of_tunings(tuned_folder):
 def test_all_requests_refuses_a_request_every_shift_shares_before_any_shift():
     from bondshift.tune_command import all_requests
 
-    with pytest.raises(TuneError, match=r"-c 'ramp': tunings exist for pid and mimo_mpc.*; --screen must be an "
+    with pytest.raises(TuneError, match=r"-c 'ramp': tunings exist for pid, mpc and mimo_mpc.*; --screen must be an "
                                         r"integer"):
         all_requests("ramp", gearbox=str(SIMPSON), n_screen=0)
 
@@ -436,3 +435,16 @@ def test_all_with_skips_adds_the_skip_shifts_and_says_which_cannot_run_at_the_ty
 def test_skips_without_all_is_a_usage_error(capsys):
     assert main(["tune", "--shift", "7-5", "--skips"]) == 2
     assert "--skips adds the shifts that skip gears to --all" in capsys.readouterr().err
+
+
+def test_the_siso_mpc_is_tuned_from_its_type_tuning_and_the_file_applies(tmp_path, capsys):
+    path = tmp_path / "mpc-pfus-3-4.toml"
+    assert main(["tune", "-c", "mpc", "--shift", "3-4", "--type", "PFUS", "--point", "2500:coast", "--screen", "2",
+                 "--evaluations", "3", "--write", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["controller"] == "mpc" and doc["default"] == "mpc-pfus" and doc["cost"] <= doc["default_cost"]
+    cal = load_calibration(path)
+    applied = settings_for(cal, ShiftScenario.coasting("3", "4", 2500.0), "mpc")
+    assert applied.controller == "mpc" and {"r_clutch", "r_du_clutch", "disturbance_noise"} <= set(applied.values)
+    assert main(["compare", "--from", "3", "--to", "4", "--pedal", "0", "--duration", "7", "--controllers", "mpc",
+                 "--calibration", str(path), "--json", "--out", str(tmp_path / "out")]) == 0
