@@ -228,11 +228,25 @@ def estimator_model(scenario: ShiftScenario, plan) -> EstimatorModel:
                                   road_torque=road * p.wheel_radius / io)
 
 
-def controller_for(kind: str, scenario: ShiftScenario, pedal: float, settings: Mapping[str, object], **objects):
-    """The controller ``kind`` (a registry id) for ``scenario`` -- the one place controllers are looked up."""
-    from .compare import make_controller
+ENGINE_RESERVE_MARGIN = 0.01
+"""Share of the engine's full load the TCU keeps in reserve when it raises the engine [-].
 
-    return make_controller(kind, scenario, pedal, dict(settings), **objects)
+The TCU plans on the engine torque it believes (told x learnt bias): a belief 0.2 % low (0.998 learnt for a
+true 1.0 under 2 rpm of noise) let the MIMO MPC's raise ask 0.07 N m beyond the true full load (a constraint
+violation, session 11).  The bias is learnt to within 1 % in experiment 5 (0.839 for 0.833), so 1 % of the full
+load is kept free."""
+
+
+def controller_for(kind: str, scenario: ShiftScenario, pedal: float, settings: Mapping[str, object], **objects):
+    """The controller ``kind`` (a registry id) for ``scenario`` -- the one place controllers are looked up.
+
+    The engine may be raised up to its full load less :data:`ENGINE_RESERVE_MARGIN` of it (the TCU's torque is a
+    belief)."""
+    from .compare import make_controller
+    from .scenarios import full_load_limit
+
+    e_max = full_load_limit(scenario) * (1.0 - ENGINE_RESERVE_MARGIN)
+    return make_controller(kind, scenario, pedal, dict(settings), max_engine_torque=e_max, **objects)
 
 
 def _tcu_controller(kind: str, belief: ShiftScenario, pedal: float, duration: float, cell, base) -> object:
@@ -250,7 +264,9 @@ def _tcu_controller(kind: str, belief: ShiftScenario, pedal: float, duration: fl
     return ctl
 
 
-def _defaults(kind: str, scenario: ShiftScenario, duration: float) -> dict:
+def controller_defaults(kind: str, scenario: ShiftScenario, duration: float) -> dict:
+    """The settings of ``kind`` on ``scenario`` that the adaptation offsets: its planned path's settings
+    (``trajectory``) or its torque-phase time (``torque_time``), whichever the controller has."""
     ctl = controller_for(kind, scenario, scenario.pedal, {"speed_time": float(duration), "t_start": T_START})
     traj = getattr(ctl, "trajectory", None)
     return {"trajectory": traj.settings if traj is not None else None,
@@ -291,10 +307,15 @@ def tcu_view(plant: ShiftScenario) -> ShiftScenario:
                    torque_estimate_scale=1.0, speed_noise_rpm=0.0, seed=0)
 
 
-def _one_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration: float, base: dict,
+def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration: float, base: dict,
                noise_rpm: float, pedal_change: tuple[float, float] | None = None,
                pedal_sensor: bool = True) -> tuple[dict, object, str]:
-    """One shift of the TCU stack on ``plant``; ``pedal_change`` = (time after the shift starts [s], pedal).
+    """One shift of the TCU stack on ``plant``, started from ``state`` (read, not updated: the caller learns from
+    the observation); ``pedal_change`` = (time after the shift starts [s], pedal); ``base`` is
+    :func:`controller_defaults` of the shift.
+
+    Returns the metrics (with ``_run``, ``_estimator``, ``_lag``, ``_elements`` and ``_start``: the
+    :class:`~shift_control.cell_prior.CellPrior` the shift started from), the observation and the cell key.
 
     Without ``pedal_sensor`` the TCU does not read the pedal: a disturbed shift is then caught by the
     outlier rule or not at all.
@@ -389,7 +410,8 @@ def _accepted_mark(update: Mapping) -> str:
     return "p" if update.get("kept") else ("w" if update.get("weight", 1.0) < 1.0 else "y")
 
 
-def _row(m: Mapping) -> dict:
+def row_of(m: Mapping) -> dict:
+    """The :data:`ROW_KEYS` of one shift's metrics, typed for the document."""
     return {k: (m[k] if k == "completed" else (int(m[k]) if k in ("constraint_violations", "phase_timeouts")
                                                  else float(m[k]))) for k in ROW_KEYS}
 
@@ -436,17 +458,17 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
     state = state if state is not None else AdaptationState(gearbox=gearbox)
     if state.gearbox != gearbox:
         raise AdaptError(f"adaptation state of gearbox {state.gearbox!r} for a shift of {gearbox!r}")
-    base = _defaults(kind, base_scenario, duration)
+    base = controller_defaults(kind, base_scenario, duration)
     noise = var.get("speed_noise", 0.0)
     if nominal is None:
-        m, _, _ = _one_shift(kind, base_scenario, AdaptationState(gearbox=gearbox), duration, base, 0.0)
-        nominal = _row(m)
+        m, _, _ = tcu_shift(kind, base_scenario, AdaptationState(gearbox=gearbox), duration, base, 0.0)
+        nominal = row_of(m)
     rows = []
     for i in range(shifts):
         plant = plant_for(base_scenario, var, i, shifts)
-        m, obs, key = _one_shift(kind, plant, state if adapt else AdaptationState(gearbox=gearbox), duration, base,
+        m, obs, key = tcu_shift(kind, plant, state if adapt else AdaptationState(gearbox=gearbox), duration, base,
                                  noise, changes.get(i + 1), pedal_sensor)
-        row = _row(m)
+        row = row_of(m)
         start = m["_start"]
         row.update(index=i + 1, friction_scale=plant.friction_scale, cell_key=key,
                    start={"learnt": start.learnt, "from": dict(start.sources)},
@@ -708,20 +730,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--convergence", default="docs/img/adapt_convergence.png")
     ap.add_argument("--types", action="store_true", help="the second table only: one shift of each type "
                     "(TYPE_SHIFTS x TYPE_VARIATIONS, 5 shifts)")
-    ap.add_argument("--transfer", action="store_true", help="the third table only: the first shift of a cell after "
-                    "other cells learnt its packs (bondshift.adapt_transfer)")
+    ap.add_argument("--transfer", action="store_true", help="experiment 5c only: the first shift of a cell after "
+                    "other cells learnt its packs, and a car's first drives (bondshift.adapt_transfer)")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
     if args.transfer:
-        from .adapt_transfer import transfer_experiment, transfer_summary
+        from .adapt_transfer import drive_experiment, drive_summary, transfer_experiment, transfer_summary
 
         rows = transfer_experiment(progress=say)
         print(transfer_summary(rows, markdown=args.markdown))
         for r in rows:
             print(f"{r['case']}, {r['variation']}, {r['controller']}: own jerk/nom "
                   + " ".join(f"{x['peak_jerk_mps3'] / r['nominal']['peak_jerk_mps3']:.2f}" for x in r["own"]))
+        for gearbox in ("", "zf-8hp70"):
+            drives = drive_experiment(gearbox=gearbox, progress=say)
+            print(f"\n{gearbox or 'seven-speed'}: a car's first drives (drive_shifts, 2 rounds)")
+            print(drive_summary(drives, markdown=args.markdown))
+            for d in drives:
+                print(f"{d['variation']}, {d['controller']}, {d['mode']}: jerk/nom "
+                      + " ".join(f"{x['shift']}:{x['ratio']:.2f}" for x in d["shifts"]))
         print(f"wall {time.perf_counter() - t0:.0f} s; {machine_note()}")
         return 0
     if args.types:

@@ -8,18 +8,34 @@ cell starts from what the learnt cells know of its shift, its packs and its engi
 (:mod:`shift_control.cell_prior`).  The student's own learning curve (its cell alone, five
 shifts) is the reference the prior is measured against.
 
-``PYTHONPATH=. python -m bondshift.adapt --transfer --markdown`` prints the table.
+The second table (:func:`run_drive_rounds`) is a car's first drives: every upshift between
+neighbouring gears, then every kick-down, in gear order, repeated, on one varied plant, with the
+adaptation off, learning per cell alone, and learning with new cells started from the learnt ones.
+
+``PYTHONPATH=. python -m bondshift.adapt --transfer --markdown`` prints both tables.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from .adapt import REAL_SENSOR_NOISE_RPM, run_sequence, shift_scenario
+from .adapt import (
+    REAL_SENSOR_NOISE_RPM,
+    AdaptError,
+    controller_defaults,
+    parse_variations,
+    plant_for,
+    row_of,
+    run_sequence,
+    shift_scenario,
+    tcu_shift,
+)
 
-__all__ = ["TRANSFER_CASES", "TRANSFER_VARIATIONS", "TransferCase", "run_transfer", "transfer_experiment",
+__all__ = ["DRIVE_MODES", "TRANSFER_CASES", "TRANSFER_VARIATIONS", "TransferCase", "drive_experiment",
+           "drive_shifts", "drive_summary", "run_drive_rounds", "run_transfer", "transfer_experiment",
            "transfer_summary"]
 
 
@@ -118,6 +134,116 @@ def transfer_summary(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
         body.append([r["case"], r["variation"], r["controller"], f"{nom['peak_jerk_mps3']:.2f}", f"{j[0]:.2f}",
                      f"{j[1]:.2f}", f"{j[2]:.2f}", f"{e[0]:.2f}", f"{e[1]:.2f}", str(prior["constraint_violations"]),
                      "met" if ok else "missed", _sources(prior)])
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
+                          *("| " + " | ".join(b) + " |" for b in body)])
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    return "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
+                      *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+
+
+# ============================================================================== a car's first drives
+DRIVE_MODES: Mapping[str, tuple[bool, bool]] = {"off": (False, False), "per cell": (True, False),
+                                               "shared": (True, True)}
+"""The adaptation of a drive: (adapt, share) -- none, each cell alone, new cells from the learnt ones."""
+
+
+def drive_shifts(gearbox: str = "") -> list:
+    """The shifts of one round of the drive: every upshift between neighbouring gears at the POUS point, then
+    every kick-down from the top at the PODS point (:func:`~bondshift.adapt.shift_scenario`)."""
+    from gearbox_models.gearboxes import as_gearbox
+
+    gears = list(as_gearbox(gearbox or None).forward_gears)
+    ups = [f"{a}-{b}" for a, b in itertools.pairwise(gears)]
+    downs = [f"{b}-{a}" for a, b in reversed(list(itertools.pairwise(gears)))]
+    return [shift_scenario(s, kind, gearbox=gearbox) for kind, group in (("POUS", ups), ("PODS", downs))
+            for s in group]
+
+
+def run_drive_rounds(kind: str, variations: Mapping[str, float], rounds: int = 2, *, mode: str = "shared",
+                     gearbox: str = "", duration: float = 0.4, nominal: Mapping[str, dict] | None = None) -> dict:
+    """``rounds`` rounds of :func:`drive_shifts` on one plant (``variations``), learning as ``mode`` says.
+
+    Returns
+    -------
+    dict
+        ``controller``, ``mode``, ``variations``, ``nominal`` (shift -> its nominal row) and ``shifts`` (per
+        shift in order: ``round``, ``shift``, ``type``, the metrics of :func:`~bondshift.adapt.row_of`, ``ratio``
+        (peak jerk over the shift's nominal), ``start`` (``learnt``, ``from``) and ``cell_key``).
+    """
+    from shift_control.adaptation import AdaptationState
+
+    if mode not in DRIVE_MODES:
+        raise AdaptError(f"mode must be one of {', '.join(DRIVE_MODES)}, found {mode!r}")
+    adapt, share = DRIVE_MODES[mode]
+    var = parse_variations(variations)
+    scenarios = drive_shifts(gearbox)
+    gb = scenarios[0].params.gearbox.name
+    state = AdaptationState(gearbox=gb, share=share)
+    bases = {_name(sc): controller_defaults(kind, sc, duration) for sc in scenarios}
+    nominal = dict(nominal or {})
+    for sc in scenarios:
+        if _name(sc) not in nominal:
+            m, _, _ = tcu_shift(kind, sc, AdaptationState(gearbox=gb), duration, bases[_name(sc)], 0.0)
+            nominal[_name(sc)] = row_of(m)
+    rows = []
+    for r in range(rounds):
+        for sc in scenarios:
+            plant = plant_for(sc, var, 0, 1)
+            name = _name(sc)
+            m, obs, key = tcu_shift(kind, plant, state if adapt else AdaptationState(gearbox=gb), duration,
+                                    bases[name], var.get("speed_noise", 0.0))
+            row = {"round": r + 1, "shift": name, "type": sc.shift_type.value, **row_of(m), "cell_key": key,
+                   "ratio": m["peak_jerk_mps3"] / nominal[name]["peak_jerk_mps3"],
+                   "start": {"learnt": m["_start"].learnt, "from": dict(m["_start"].sources)}}
+            if adapt:
+                state.update(key, obs, m["_lag"], m["_elements"])
+            rows.append(row)
+    return {"controller": kind, "mode": mode, "variations": var, "nominal": nominal, "shifts": rows}
+
+
+def _name(scenario) -> str:
+    return f"{scenario.from_gear}-{scenario.to_gear}"
+
+
+def drive_experiment(variations: Mapping[str, Mapping[str, float]] | None = None,
+                     controllers: Sequence[str] = ("mimo_mpc", "pid"), rounds: int = 2, gearbox: str = "",
+                     noise: float = REAL_SENSOR_NOISE_RPM, progress=None) -> list[dict]:
+    """Every variation x controller x :data:`DRIVE_MODES` (:func:`run_drive_rounds`); the results."""
+    variations = dict(variations or {"friction -20 %": {"friction": 0.8}, "friction +20 %": {"friction": 1.2},
+                                     "pack spread +-20 %": {"friction_spread": 0.2, "seed": 3}})
+    out = []
+    for name, var in variations.items():
+        v = {**var, "speed_noise": noise} if noise else dict(var)
+        for kind in controllers:
+            nominal = None
+            for mode in DRIVE_MODES:
+                t0 = time.perf_counter()
+                r = run_drive_rounds(kind, v, rounds, mode=mode, gearbox=gearbox, nominal=nominal)
+                nominal = r["nominal"]
+                r["variation"] = name
+                out.append(r)
+                if progress:
+                    progress(f"drive {name}, {kind}, {mode}: {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def drive_summary(results: Sequence[Mapping], *, markdown: bool = False) -> str:
+    """Per variation, controller and mode, per round: shifts within 2 x nominal, the median and the largest ratio."""
+    rounds = max(r["round"] for res in results for r in res["shifts"])
+    head = ["variation", "controller", "adaptation"]
+    for k in range(1, rounds + 1):
+        head += [f"round {k}: <= 2 x nom", f"round {k}: median / max x nom"]
+    head += ["viol", "done"]
+    body = []
+    for res in results:
+        line = [res["variation"], res["controller"], res["mode"]]
+        for k in range(1, rounds + 1):
+            x = sorted(r["ratio"] for r in res["shifts"] if r["round"] == k)
+            line += [f"{sum(v <= 2.0 for v in x)} / {len(x)}", f"{x[len(x) // 2]:.2f} / {x[-1]:.2f}"]
+        line += [str(sum(r["constraint_violations"] for r in res["shifts"])),
+                 "yes" if all(r["completed"] for r in res["shifts"]) else "no"]
+        body.append(line)
     if markdown:
         return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
                           *("| " + " | ".join(b) + " |" for b in body)])

@@ -123,7 +123,7 @@ def check_supported(name: str, scenario: ShiftScenario) -> None:
 
 
 def make_controller(name: str, scenario: ShiftScenario, pedal: float, settings: Mapping[str, Any] | None = None,
-                    **objects):
+                    *, max_engine_torque: float | None = None, **objects):
     """The controller ``name`` for ``scenario`` with ``settings`` applied: the one entry point.
 
     :func:`shift_control.registry.build` on :func:`shift_context`; :mod:`bondshift.experiments`,
@@ -139,6 +139,9 @@ def make_controller(name: str, scenario: ShiftScenario, pedal: float, settings: 
     settings : mapping, optional
         Settings of :data:`CONTROLLER_SETTINGS` ``[name]``; the others keep the tuned defaults
         of the shift.
+    max_engine_torque : float, optional
+        The most engine torque the controller may ask for [N m] (a planned path's engine raise);
+        default the engine's full load over the shift (:func:`bondshift.scenarios.full_load_limit`).
     objects
         Settings objects of :func:`shift_control.registry.build` (``settings``, ``gains``,
         ``tuning``, ``trajectory``, ``tuning_name``).
@@ -151,7 +154,10 @@ def make_controller(name: str, scenario: ShiftScenario, pedal: float, settings: 
         When the controller does not run the scenario's shift type.
     """
     check_supported(name, scenario)
-    return build(name, shift_context(scenario, pedal), settings, gearbox=scenario.params.gearbox.name, **objects)
+    context = shift_context(scenario, pedal)
+    if max_engine_torque is not None:
+        context = dataclasses.replace(context, max_engine_torque=float(max_engine_torque))
+    return build(name, context, settings, gearbox=scenario.params.gearbox.name, **objects)
 
 
 TARGET_SIGNAL = "w_{}_target"

@@ -320,11 +320,15 @@ class AdaptationState:
         Cell key (:func:`cell_key`) -> :class:`CellState`.
     rules
         :class:`AdaptationRules` (not stored: the loader's rules check the file).
+    share
+        Whether a cell never learnt starts from what the learnt cells know (:meth:`start`); False: from the
+        nominal values (each cell learns alone, as before schema 4; not stored).
     """
 
     gearbox: str
     cells: dict[str, CellState] = field(default_factory=dict)
     rules: AdaptationRules = field(default_factory=AdaptationRules)
+    share: bool = True
 
     def cell(self, key: str) -> CellState:
         """The state of ``key`` (a fresh :class:`CellState` when never learnt)."""
@@ -333,9 +337,12 @@ class AdaptationState:
     def start(self, key: str, elements: ShiftElements | None = None) -> CellPrior:
         """Where the coming shift of cell ``key`` starts: the cell when learnt, else the prior the learnt cells give
         (:func:`shift_control.cell_prior.prior_cell`; ``elements`` are the shift's clutches, None: only cells of the
-        same shift are used)."""
+        same shift are used; with ``share`` False the nominal values)."""
         if elements is not None and not isinstance(elements, ShiftElements):
             raise AdaptationError(f"elements must be ShiftElements or None, found {type(elements).__name__}")
+        if not self.share:
+            return prior_cell({key: self.cells[key]} if key in self.cells else {}, key, None, CellState(),
+                              (TORQUE_BAND, SPEED_BAND), self.rules.bounds["offgoing_gain"][0])
         return prior_cell(self.cells, key, elements, CellState(), (TORQUE_BAND, SPEED_BAND),
                           self.rules.bounds["offgoing_gain"][0])
 

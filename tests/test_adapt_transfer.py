@@ -30,3 +30,27 @@ def test_the_cli_says_where_a_new_cell_started(tmp_path, capsys):
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if x.startswith("shift 1 starts its new cell 3-4/POUS"))
     assert "friction_gain" in line and "from 4-3/PODS" in line
+
+
+def test_a_drive_learns_its_packs_across_shifts():
+    """A car's first drive (every upshift, then every kick-down) on packs 20 % weak: started from the learnt cells,
+    the later shifts of the first round are better than each cell learning alone; nothing exceeds a limit."""
+    from bondshift.adapt_transfer import drive_shifts, run_drive_rounds
+
+    assert [f"{s.from_gear}-{s.to_gear}" for s in drive_shifts()][:7] == ["1-2", "2-3", "3-4", "4-5", "5-6", "6-7",
+                                                                            "7-6"]
+    alone = run_drive_rounds("mimo_mpc", NOISY_LOW_FRICTION, 1, mode="per cell")
+    shared = run_drive_rounds("mimo_mpc", NOISY_LOW_FRICTION, 1, mode="shared", nominal=alone["nominal"])
+    ratio = {m: {r["shift"]: r["ratio"] for r in res["shifts"]} for m, res in (("alone", alone), ("shared", shared))}
+    assert ratio["shared"]["1-2"] == pytest.approx(ratio["alone"]["1-2"], rel=1e-9)  # nothing learnt yet
+    for later in ("5-6", "6-7"):  # Cl3 oncoming in the 2-3, Br1 in the 1-2
+        assert ratio["shared"][later] < 0.7 * ratio["alone"][later]
+    assert shared["shifts"][4]["start"]["from"]["friction_gain"].startswith("2-3/POUS")
+    assert all(r["completed"] and r["constraint_violations"] == 0 for r in shared["shifts"])
+
+
+def test_a_drive_refuses_an_unknown_mode():
+    from bondshift.adapt_transfer import run_drive_rounds
+
+    with pytest.raises(ValueError, match="mode must be one of off, per cell, shared"):
+        run_drive_rounds("pid", {}, 1, mode="sometimes")

@@ -147,3 +147,12 @@ def test_the_elements_survive_the_file(tmp_path):
     back = load_state(st.save(tmp_path / "s.json"), gearbox="seven-speed")
     assert back.cells == st.cells
     assert back.start(_key("3-4", "POUS"), UP_34) == st.start(_key("3-4", "POUS"), UP_34)
+
+
+def test_a_state_that_does_not_share_starts_every_new_cell_from_the_nominal():
+    st = AdaptationState("seven-speed", share=False)
+    _learnt(st, _key("4-3", "PODS"), DOWN_43, mu=0.8)
+    _learnt(st, _key("3-4", "POUS", 150.0), UP_34, mu=0.8)
+    start = st.start(_key("3-4", "POUS"), UP_34)
+    assert start.cell == CellState() and not start.learnt and not start.sources
+    assert st.start(_key("3-4", "POUS", 150.0), UP_34).learnt  # its own cell it still has
