@@ -204,12 +204,17 @@ def shift_scenario(shift: str = "3-4", shift_type: str | None = None, *, speed: 
     return replace(sc, duration=round(simulated_duration(sc) + T_START - 0.1, 2))
 
 
-def plant_for(base: ShiftScenario, variations: Mapping[str, float], index: int, shifts: int) -> ShiftScenario:
-    """The plant of shift ``index`` (0-based) of ``shifts``: ``base`` with the variations (drift linear in index)."""
+def plant_for(base: ShiftScenario, variations: Mapping[str, float], index: int, shifts: int, *,
+              noise_draw: int | None = None) -> ShiftScenario:
+    """The plant of shift ``index`` (0-based) of ``shifts``: ``base`` with the variations (drift linear in index).
+
+    The packs are the same in every shift (one ``seed``); the sensor noise is a new draw in each
+    (``noise_draw``, default ``index``: a real sensor's noise does not repeat from shift to shift).
+    """
     fields = {VARIATIONS[k][0]: (int(v) if k == "seed" else v) for k, v in variations.items() if VARIATIONS[k][0]}
     drift = variations.get("friction_drift", 0.0) * (index / max(shifts - 1, 1))
     fields["friction_scale"] = fields.get("friction_scale", 1.0) * (1.0 + drift)
-    return replace(base, **fields)
+    return replace(base, **fields, noise_draw=index if noise_draw is None else int(noise_draw))
 
 
 def estimator_model(scenario: ShiftScenario, plan) -> EstimatorModel:
@@ -304,7 +309,7 @@ class PedalDriver:
 def tcu_view(plant: ShiftScenario) -> ShiftScenario:
     """What the TCU's models know of ``plant``: the same shift and operating point without the variations."""
     return replace(plant, friction_scale=1.0, actuator_lag_scale=1.0, friction_spread=0.0, fill_volume_scale=1.0,
-                   torque_estimate_scale=1.0, speed_noise_rpm=0.0, seed=0)
+                   torque_estimate_scale=1.0, speed_noise_rpm=0.0, seed=0, noise_draw=0)
 
 
 def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration: float, base: dict,

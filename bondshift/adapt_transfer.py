@@ -189,7 +189,7 @@ def run_drive_rounds(kind: str, variations: Mapping[str, float], rounds: int = 2
     rows = []
     for r in range(rounds):
         for sc in scenarios:
-            plant = plant_for(sc, var, 0, 1)
+            plant = plant_for(sc, var, 0, 1, noise_draw=len(rows))  # one plant, a new draw of noise each shift
             name = _name(sc)
             m, obs, key = tcu_shift(kind, plant, state if adapt else AdaptationState(gearbox=gb), duration,
                                     bases[name], var.get("speed_noise", 0.0))

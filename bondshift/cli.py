@@ -450,6 +450,9 @@ def tune(
     ] = None,
     every: Annotated[bool, typer.Option("--all", help="Every shift between neighbouring gears, up and down, each "
                                         "power-on and power-off, at its type's two points: one file each.")] = False,
+    noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise in the cost's shifts [rpm, 1 sigma]: "
+                                         "tune for the car's sensors (a real one's is about 2; 0, as the shipped "
+                                         "tunings were found: none).")] = 0.0,
     skips: Annotated[bool, typer.Option("--skips", help="With --all: also every shift that skips gears and one "
                                         "element swap makes (e.g. 7-5), up and down.")] = False,
     workers: Annotated[int, typer.Option("--workers", help="With --all: Dask worker processes of a LocalCluster "
@@ -480,7 +483,7 @@ def tune(
         if given:
             _usage_error(f"--all tunes every shift at its type's points; leave out {' and '.join(given)}")
         typer.echo(run_tune_all(controller, gearbox, write or ".", screen, evaluations, as_json, workers=workers,
-                                scheduler=scheduler, skips=skips))
+                                scheduler=scheduler, skips=skips, noise_rpm=noise))
         return
     if skips:
         _usage_error("--skips adds the shifts that skip gears to --all; one shift is named by --shift")
@@ -500,7 +503,7 @@ def tune(
     )
 
     req = tune_request(controller, shift, shift_type=shift_type, gearbox=gearbox, points=point or (),
-                       n_screen=screen, max_evaluations=evaluations)
+                       n_screen=screen, max_evaluations=evaluations, noise_rpm=noise)
     with evaluation_progress(evaluations_of(req), enabled=False if as_json else None) as progress:
         found = run_tune(req, progress)
     path = str(write_text_atomic(write or default_path(req), tuning_file_text(found)))

@@ -243,7 +243,7 @@ def tuning_scenario(record: Mapping, gearbox: str = "") -> ShiftScenario:
 
     ``gearbox``: the tuning's (:attr:`shift_control.tunings.Tuning.gearbox`); empty, the default powertrain's.
     """
-    extra = {k: record[k] for k in ("friction", "duration") if k in record}
+    extra = {k: record[k] for k in ("friction", "duration", "speed_noise_rpm", "noise_draw") if k in record}
     return ShiftScenario(record["from_gear"], record["to_gear"], record["engine_speed_rpm"], record["engine_torque"],
                          gearbox=gearbox, **extra)
 

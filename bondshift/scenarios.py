@@ -151,6 +151,9 @@ class ShiftScenario:
         output, the clutch slips) [rpm], >= 0, seeded by ``seed``.
     seed
         Seed of the pack spread and of the sensor noise (an integer >= 0).
+    noise_draw
+        Which draw of the sensor noise (an integer >= 0; 0 the first): the shifts of a sequence
+        on one plant (one ``seed``: the same packs) each get their own noise.
     gearbox
         A library gearbox name (``seven-speed``, ``zf-8hp70``) or a gearbox file; the
         powertrain of ``params`` is rebuilt around it.  Empty: the gearbox of ``params`` (the
@@ -183,6 +186,7 @@ class ShiftScenario:
     torque_estimate_scale: float = 1.0
     speed_noise_rpm: float = 0.0
     seed: int = 0
+    noise_draw: int = 0
     gearbox: str = ""
     params: PowertrainParameters = field(default=DEFAULT_POWERTRAIN, compare=False)
 
@@ -215,8 +219,10 @@ class ShiftScenario:
                                 f"{self.friction_spread!r}")
         if not (_finite(self.speed_noise_rpm) and self.speed_noise_rpm >= 0):
             raise ScenarioError(f"speed_noise_rpm must be a non-negative number [rpm], found {self.speed_noise_rpm!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ScenarioError(f"seed must be an integer >= 0, found {self.seed!r}")
+        for name in ("seed", "noise_draw"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ScenarioError(f"{name} must be an integer >= 0, found {v!r}")
         if not _finite(self.grade):
             raise ScenarioError(f"grade must be a finite number [rad], found {self.grade!r}")
         problem = _timing_problem(self.duration, self.dt)  # issue 17: refused before anything runs
@@ -672,7 +678,8 @@ class SensedController:
     def __init__(self, controller, scenario: ShiftScenario, pedal: float):
         self.inner, self.scale, self.pedal = controller, float(scenario.torque_estimate_scale), float(pedal)
         self.sigma = float(scenario.speed_noise_rpm) * 2 * math.pi / 60
-        self.rng = np.random.default_rng([scenario.seed, 2])
+        draw = [scenario.seed, 2] if scenario.noise_draw == 0 else [scenario.seed, 2, scenario.noise_draw]
+        self.rng = np.random.default_rng(draw)
         self.speeds = ("f(turbine)", output_speed_signal(scenario.params.gearbox),
                        *(f"f({GEARBOX_PREFIX}{e})" for e in scenario.params.gearbox.packs))
 

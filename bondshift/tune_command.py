@@ -66,6 +66,10 @@ class TuneRequest:
         The operating points the cost is averaged over (each: engine speed [rpm], torque [N m] or coasting).
     n_screen, max_evaluations
         The search's screened points (x0 and Sobol) and its evaluations in all.
+    noise_rpm
+        White noise on every speed the controller reads [rpm, 1 sigma] in the cost's shifts (0: none, as the
+        shipped tunings were found; :data:`bondshift.adapt.REAL_SENSOR_NOISE_RPM` is a real sensor's); each
+        point has its own draw.
     """
 
     controller: str
@@ -76,6 +80,7 @@ class TuneRequest:
     points: tuple[Point, ...]
     n_screen: int = 16
     max_evaluations: int = 80
+    noise_rpm: float = 0.0
 
     @property
     def name(self) -> str:
@@ -114,9 +119,13 @@ def parse_point(text: str) -> Point:
     return Point(rpm, value)
 
 
-def _request_problems(controller: str, n_screen: int, max_evaluations: int) -> list[str]:
-    """What is wrong with the parts of a request that every shift shares: the controller and the search budget."""
+def _request_problems(controller: str, n_screen: int, max_evaluations: int, noise_rpm: float = 0.0) -> list[str]:
+    """What is wrong with the parts of a request that every shift shares: the controller, the search budget and the
+    sensor noise."""
     problems = []
+    if isinstance(noise_rpm, bool) or not isinstance(noise_rpm, (int, float)) or not 0 <= noise_rpm <= 100:
+        problems.append(f"--noise must be a speed-sensor noise in [0, 100] rpm (1 sigma; a real sensor's is about "
+                        f"2), found {noise_rpm!r}")
     if controller not in TUNABLE:
         problems.append(f"-c {controller!r}: tunings exist for {', '.join(TUNABLE[:-1])} and {TUNABLE[-1]} (the ramp "
                         "has no search)")
@@ -130,7 +139,8 @@ def _request_problems(controller: str, n_screen: int, max_evaluations: int) -> l
 
 
 def tune_request(controller: str, shift: str, *, shift_type: str | None = None, gearbox: str = "",
-                 points: Sequence[str] = (), n_screen: int = 16, max_evaluations: int = 80) -> TuneRequest:
+                 points: Sequence[str] = (), n_screen: int = 16, max_evaluations: int = 80,
+                 noise_rpm: float = 0.0) -> TuneRequest:
     """Check a tuning request before any simulation; every problem found is reported at once.
 
     Without ``points`` the type's two operating points of experiment 6 (:data:`bondshift.results.POINTS`) are
@@ -148,7 +158,7 @@ def tune_request(controller: str, shift: str, *, shift_type: str | None = None, 
     """
     from .scenario_file import parse_shift
 
-    problems = _request_problems(controller, n_screen, max_evaluations)
+    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm)
     try:
         a, b = parse_shift(shift)
     except ValueError as exc:
@@ -184,7 +194,7 @@ def tune_request(controller: str, shift: str, *, shift_type: str | None = None, 
         raise TuneError(f"--point: the operating points must give one shift type{want}: {listed}")
     kind = next(iter(types.values()))
     _check_engine_range(a, b, parsed, gearbox)
-    return TuneRequest(controller, a, b, kind, gearbox, tuple(parsed), n_screen, max_evaluations)
+    return TuneRequest(controller, a, b, kind, gearbox, tuple(parsed), n_screen, max_evaluations, float(noise_rpm))
 
 
 def _check_engine_range(a: str, b: str, points: Sequence[Point], gearbox: str) -> None:
@@ -208,10 +218,12 @@ def _records(req: TuneRequest) -> list[dict]:
     from .results import scenario_of
 
     out = []
-    for p in req.points:
+    for i, p in enumerate(req.points):
         sc = scenario_of(req.from_gear, req.to_gear, p, req.gearbox)
         out.append({"from_gear": req.from_gear, "to_gear": req.to_gear, "engine_speed_rpm": p.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
+        if req.noise_rpm > 0:  # the sensors' noise, a draw of its own at each point
+            out[-1].update(speed_noise_rpm=float(req.noise_rpm), noise_draw=i)
     return out
 
 
@@ -318,8 +330,9 @@ def reproduce_command(req: TuneRequest) -> str:
     gearbox = f" --gearbox {gearbox_reference(req.gearbox)}" if req.gearbox else ""
     budget = "" if (req.n_screen, req.max_evaluations) == (16, 80) else (
         f" --screen {req.n_screen} --evaluations {req.max_evaluations}")
+    noise = f" --noise {req.noise_rpm:g}" if req.noise_rpm > 0 else ""
     return (f"bondshift tune -c {req.controller} --shift {req.from_gear}-{req.to_gear} --type {req.shift_type.value}"
-            f"{gearbox} {points}{budget}")
+            f"{gearbox} {points}{budget}{noise}")
 
 
 def gearbox_reference(gearbox: str) -> str:
@@ -341,7 +354,10 @@ def tuning_file_text(found: dict, date: str | None = None) -> str:
     procedure = (
         f"plant: the {req.from_gear} -> {req.to_gear} {req.shift_type.value} of the {req.gearbox_name} at {points} "
         "on the full powertrain (Coulomb friction, hydraulic actuators, dt 10 ms, simulated time "
-        f"bondshift.shift_types.simulated_duration); {COST_TEXT}, mean over the points; "
+        "bondshift.shift_types.simulated_duration"
+        + (f"; white noise of {req.noise_rpm:g} rpm (1 sigma) on every speed the controller reads, a draw of its "
+           "own at each point" if req.noise_rpm > 0 else "")
+        + f"); {COST_TEXT}, mean over the points; "
         f"{search_text(found, 'bondshift tune (bondshift.tune_command.run_tune)')}.  The shipped default of this "
         f"shift, {found['default_name']}.toml, costs {found['default_cost']:.4f} on the same points"
         + ("." if found["improved"] else "; the search's best did not improve on it, so its values are kept.")
@@ -392,7 +408,7 @@ ALL_TYPES = {True: (ShiftType.POUS, ShiftType.PFUS), False: (ShiftType.PODS, Shi
 
 
 def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_evaluations: int = 80,
-                 skips: bool = False) -> tuple[list[TuneRequest], list[str]]:
+                 skips: bool = False, noise_rpm: float = 0.0) -> tuple[list[TuneRequest], list[str]]:
     """The requests of ``tune --all``: every shift between neighbouring forward gears, up and down, in both types.
 
     With ``skips`` also every shift that skips gears and is a single swap (:func:`skip_shifts`: the seven-speed's
@@ -412,7 +428,7 @@ def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_
     """
     from gearbox_models.gearboxes import as_gearbox
 
-    problems = _request_problems(controller, n_screen, max_evaluations)
+    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm)
     if problems:  # the same for every shift: the request itself is wrong
         raise TuneError("; ".join(problems))
     gb = as_gearbox(gearbox or None)
@@ -425,7 +441,8 @@ def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_
         for kind in ALL_TYPES[gears.index(x) < gears.index(y)]:
             try:
                 requests.append(tune_request(controller, f"{x}-{y}", shift_type=kind.value, gearbox=gearbox,
-                                             n_screen=n_screen, max_evaluations=max_evaluations))
+                                             n_screen=n_screen, max_evaluations=max_evaluations,
+                                             noise_rpm=noise_rpm))
             except TuneError as exc:
                 skipped.append(f"{x}-{y} {kind.value}: {exc}")
             except ValueError as exc:  # the gearbox's: not a single swap
@@ -460,10 +477,11 @@ def _tune_task(req: TuneRequest) -> dict:
 
 
 def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_evaluations: int,
-                 as_json: bool, *, workers: int = 1, scheduler: str | None = None, skips: bool = False) -> str:
+                 as_json: bool, *, workers: int = 1, scheduler: str | None = None, skips: bool = False,
+                 noise_rpm: float = 0.0) -> str:
     """``bondshift tune --all``: every request of :func:`all_requests` run and written into ``folder``.
 
-    ``skips``: the shifts that skip gears too (``--all --skips``).
+    ``skips``: the shifts that skip gears too (``--all --skips``); ``noise_rpm``: the sensors' noise in the cost.
 
     With ``workers`` > 1 the requests run on a Dask ``LocalCluster`` of that many single-threaded worker
     processes, with ``scheduler`` (``tcp://HOST:PORT``) on an existing cluster (its workers must see the
@@ -475,7 +493,7 @@ def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_
     import json
 
     requests, skipped = all_requests(controller, gearbox=gearbox, n_screen=n_screen, max_evaluations=max_evaluations,
-                                     skips=skips)
+                                     skips=skips, noise_rpm=noise_rpm)
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise TuneError(f"--write {folder}: with --all it is a folder for one file per shift, found a file")

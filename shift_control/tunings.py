@@ -133,8 +133,10 @@ class Tuning:
         Target speed-phase durations [s] of the cost.
     scenarios
         Operating points of the cost: ``from_gear``, ``to_gear``, ``engine_speed_rpm``,
-        ``engine_torque`` (a power-off shift's is the coast torque) and optionally ``friction``
-        and ``duration`` (the simulated time [s]; default the scenario's).
+        ``engine_torque`` (a power-off shift's is the coast torque) and optionally ``friction``,
+        ``duration`` (the simulated time [s]; default the scenario's), ``speed_noise_rpm`` (white
+        noise on every speed the controller reads [rpm, 1 sigma]; default none) and ``noise_draw``
+        (which draw of it, :attr:`bondshift.scenarios.ShiftScenario.noise_draw`).
     date, procedure, reproduce
         When and how it was found, and the command that finds it again.
     planned
@@ -182,7 +184,8 @@ TOP_KEYS = ("version", "source", "objectives", "weights", "shifts", "tuning")
 TUNING_KEYS = ("controller", "name", "gearbox", "shift_types", "exact", "exact_types", "planned", "cost", "durations",
                "scales", "scenarios", "date", "procedure", "reproduce")
 SHIFT_KEYS = ("controller", "score", "runs", "settings")
-SCENARIO_KEYS = ("from_gear", "to_gear", "engine_speed_rpm", "engine_torque", "friction", "duration")
+SCENARIO_KEYS = ("from_gear", "to_gear", "engine_speed_rpm", "engine_torque", "friction", "duration",
+                 "speed_noise_rpm", "noise_draw")
 SCALE_KEYS = ("peak_jerk", "energy", "tracking", "duration_tolerance")
 
 
@@ -284,6 +287,14 @@ def tuning_from_dict(data: Any, name: str = "tuning") -> Tuning:
             sc["friction"] = _text(sc["friction"], f"{w}.friction")
         if "duration" in sc:
             sc["duration"] = _number(sc["duration"], f"{w}.duration", positive=True)
+        if "speed_noise_rpm" in sc:
+            sc["speed_noise_rpm"] = _number(sc["speed_noise_rpm"], f"{w}.speed_noise_rpm")
+            if sc["speed_noise_rpm"] < 0:
+                _fail(f"{w}.speed_noise_rpm", f"expected a noise level >= 0 rpm, found {sc['speed_noise_rpm']!r}")
+        if "noise_draw" in sc:
+            v = sc["noise_draw"]
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                _fail(f"{w}.noise_draw", f"expected an integer >= 0 (which draw of the sensor noise), found {v!r}")
         checked_scenarios.append(sc)
     texts = {k: _text(t.get(k, ""), f"{where}tuning.{k}") for k in ("name", "date", "procedure", "reproduce")}
     shifts = _keys(top["shifts"], tuple(top["shifts"]) if isinstance(top["shifts"], Mapping) else (),

@@ -1,0 +1,146 @@
+"""Experiment 6b: the shipped default tunings under speed-sensor noise.
+
+Every shipped tuning was found on a plant whose speeds the controller reads exactly.  A TCU's
+speed sensors are not exact (about 2 rpm, 1 sigma: :data:`bondshift.adapt.REAL_SENSOR_NOISE_RPM`).
+This check runs each case of experiment 6 (every single-swap shift between neighbouring gears of the
+seven-speed in its types, the 8HP's upshifts POUS and downshifts PFDS, both operating points of the
+type, :data:`bondshift.results.POINTS`) with each controller's default tuning (what ``bondshift
+simulate`` runs) once on exact speeds and ``draws`` times with the noise (a draw of its own each),
+and reports the peak jerk: exact, the worst noisy draw, their ratio, and whether the MIMO MPC's worst
+noisy shift is still below the PID's worst.
+
+``PYTHONPATH=. python -m bondshift.noise_check [--markdown] [--noise RPM] [--draws N]``
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+__all__ = ["noise_cases", "noise_check", "noise_summary"]
+
+
+def noise_cases(gearbox: str = "") -> list[tuple[str, str, object, int, object]]:
+    """``(from, to, type, point index, point)`` of experiment 6 on ``gearbox`` ("" the seven-speed: every type of each
+    neighbouring pair; the 8HP: POUS up, PFDS down)."""
+    from gearbox_models.gearboxes import as_gearbox
+    from shift_control.phases import ShiftType
+
+    from .results import POINTS
+
+    gears = list(as_gearbox(gearbox or None).forward_gears)
+    out = []
+    for a, b in itertools.pairwise(gears):
+        for x, y in ((a, b), (b, a)):
+            up = x == a
+            if gearbox in ("", "seven-speed"):
+                kinds = (ShiftType.POUS, ShiftType.PFUS) if up else (ShiftType.PODS, ShiftType.PFDS)
+            else:
+                kinds = (ShiftType.POUS,) if up else (ShiftType.PFDS,)
+            out += [(x, y, k, i, p) for k in kinds for i, p in enumerate(POINTS[k])]
+    return out
+
+
+def _peak_jerk(controller: str, scenario) -> float:
+    from .compare import make_controller
+    from .scenarios import run_shift
+
+    ctl = make_controller(controller, scenario, scenario.pedal, {})
+    return float(run_shift(scenario, ctl, controller).metrics["peak_jerk_mps3"])
+
+
+def noise_check(gearboxes: Sequence[str] = ("", "zf-8hp70"), controllers: Sequence[str] = ("mimo_mpc", "pid"), *,
+                noise: float | None = None, draws: int = 3, shifts: Sequence[str] | None = None,
+                progress=None) -> list[dict]:
+    """Each case of :func:`noise_cases` x controller: the peak jerk on exact speeds and under ``draws`` draws of noise.
+
+    ``shifts`` (``"FROM-TO"`` names) keeps only those shifts' cases.
+
+    Returns one row per case: ``gearbox``, ``shift``, ``type``, ``point``, and per controller ``<id>_exact`` and
+    ``<id>_noisy`` (the worst draw) [m/s^3].
+    """
+    from .adapt import REAL_SENSOR_NOISE_RPM
+    from .results import scenario_of
+
+    noise = REAL_SENSOR_NOISE_RPM if noise is None else float(noise)
+    if not (math.isfinite(noise) and noise > 0) or isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ValueError(f"noise must be > 0 rpm and draws an integer >= 1, found {noise!r} and {draws!r}")
+    rows = []
+    for gearbox in gearboxes:
+        for a, b, kind, i, point in noise_cases(gearbox):
+            if shifts is not None and f"{a}-{b}" not in shifts:
+                continue
+            sc = scenario_of(a, b, point, gearbox)
+            row = {"gearbox": gearbox or "seven-speed", "shift": f"{a}-{b}", "type": kind.value, "point": i + 1,
+                   "label": point.label()}
+            for c in controllers:
+                row[f"{c}_exact"] = _peak_jerk(c, sc)
+                row[f"{c}_noisy"] = max(_peak_jerk(c, replace(sc, speed_noise_rpm=noise, noise_draw=d))
+                                        for d in range(draws))
+            rows.append(row)
+            if progress:
+                progress(f"{row['gearbox']} {row['shift']} {row['type']} {row['label']}")
+    return rows
+
+
+def noise_summary(rows: Sequence[Mapping], controllers: Sequence[str] = ("mimo_mpc", "pid"), *,
+                  markdown: bool = False) -> str:
+    """The table of :func:`noise_check`, then per gearbox and type how many cases keep the MIMO MPC below the PID."""
+    head = ["gearbox", "shift", "type", "point"]
+    for c in controllers:
+        head += [f"{c} exact", f"{c} noisy (worst)", f"{c} noisy/exact"]
+    first, base = controllers[0], controllers[-1]
+    head.append(f"{first} < {base}: exact / noisy")
+    body = []
+    for r in rows:
+        line = [r["gearbox"], r["shift"], r["type"], r["label"]]
+        for c in controllers:
+            line += [f"{r[f'{c}_exact']:.2f}", f"{r[f'{c}_noisy']:.2f}", f"{r[f'{c}_noisy'] / r[f'{c}_exact']:.2f}"]
+        line.append(f"{'yes' if r[f'{first}_exact'] < r[f'{base}_exact'] else 'no'} / "
+                    f"{'yes' if r[f'{first}_noisy'] < r[f'{base}_noisy'] else 'no'}")
+        body.append(line)
+    groups: dict[tuple[str, str], list[Mapping]] = {}
+    for r in rows:
+        groups.setdefault((r["gearbox"], r["type"]), []).append(r)
+    tail = []
+    for (gb, kind), rs in groups.items():
+        ratios = sorted(r[f"{first}_noisy"] / r[f"{first}_exact"] for r in rs)
+        tail.append(f"{gb} {kind}: {first} below {base} in {sum(r[f'{first}_exact'] < r[f'{base}_exact'] for r in rs)}"
+                    f" / {len(rs)} exact, {sum(r[f'{first}_noisy'] < r[f'{base}_noisy'] for r in rs)} / {len(rs)} "
+                    f"noisy; its noisy/exact median {ratios[len(ratios) // 2]:.2f}, worst {ratios[-1]:.2f}")
+    if markdown:
+        table = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
+                 *("| " + " | ".join(b) + " |" for b in body)]
+        return "\n".join([*table, "", *(f"* {t}" for t in tail)])
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    table = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
+             *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)]
+    return "\n".join([*table, "", *tail])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bondshift.noise_check [--markdown] [--noise RPM] [--draws N]``: experiment 6b."""
+    import argparse
+    import datetime
+    import sys
+
+    from .experiments import machine_note
+
+    ap = argparse.ArgumentParser(prog="python -m bondshift.noise_check", description=main.__doc__)
+    ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--noise", type=float, default=None, help="speed-sensor noise [rpm, 1 sigma] (default 2)")
+    ap.add_argument("--draws", type=int, default=3, help="noisy runs per case and controller (3)")
+    args = ap.parse_args(argv)
+    print(f"{datetime.date.today().isoformat()}, {machine_note()}")
+    t0 = time.perf_counter()
+    rows = noise_check(noise=args.noise, draws=args.draws, progress=lambda m: print(m, file=sys.stderr))
+    print(noise_summary(rows, markdown=args.markdown))
+    print(f"wall {time.perf_counter() - t0:.0f} s; {machine_note()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,71 @@
+"""Experiment 6b: the default tunings under speed-sensor noise, and tuning with the sensors' noise in the cost."""
+
+import json
+
+import pytest
+
+from bondshift.cli import main
+from bondshift.noise_check import noise_cases, noise_check, noise_summary
+from shift_control.tunings import TuningFileError, load_tuning
+
+
+def test_the_cases_are_experiment_6s():
+    seven, hp = noise_cases(), noise_cases("zf-8hp70")
+    assert len(seven) == 48 and len(hp) == 28
+    assert {c[2].value for c in hp} == {"POUS", "PFDS"}
+
+
+def test_the_check_tells_a_robust_tuning_from_one_that_amplifies_noise():
+    rows = noise_check(("", "zf-8hp70"), shifts=["3-4", "6-7"], draws=2)
+    by = {(r["gearbox"], r["shift"], r["type"], r["point"]): r for r in rows}
+    robust = by[("seven-speed", "3-4", "POUS", 1)]
+    fragile = by[("zf-8hp70", "6-7", "POUS", 1)]
+    assert robust["mimo_mpc_noisy"] < 1.3 * robust["mimo_mpc_exact"]
+    assert fragile["mimo_mpc_noisy"] > 5 * fragile["mimo_mpc_exact"]  # the 8HP 6-7 tuning, found on exact speeds
+    assert fragile["pid_noisy"] < 1.1 * fragile["pid_exact"]
+    text = noise_summary(rows, markdown=True)
+    assert "| zf-8hp70 | 6-7 | POUS | 2500 rpm / 250 N m |" in text and "yes / no" in text
+
+
+def test_bad_noise_settings_are_refused():
+    with pytest.raises(ValueError, match="noise must be > 0 rpm and draws an integer >= 1"):
+        noise_check(noise=-1.0)
+
+
+def test_tune_with_the_sensors_noise_records_it_and_reproduces_its_cost(tmp_path, capsys):
+    from bondshift.results import pair_cost
+
+    path = tmp_path / "pid-zf-8hp70-pous-7-8.toml"
+    assert main(["tune", "-c", "pid", "--shift", "7-8", "--gearbox", "zf-8hp70", "--point", "2000:150", "--screen",
+                 "2", "--evaluations", "3", "--noise", "2", "--write", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["reproduce"].endswith("--noise 2")
+    t = load_tuning(path)
+    assert t.scenarios[0]["speed_noise_rpm"] == 2.0 and t.scenarios[0]["noise_draw"] == 0
+    assert "white noise of 2 rpm" in t.procedure
+    again = pair_cost("pid", list(t.scenarios), dict(t.values), "zf-8hp70")
+    assert again == pytest.approx(t.cost, rel=1e-6)
+    exact = pair_cost("pid", [{k: v for k, v in t.scenarios[0].items() if k not in ("speed_noise_rpm", "noise_draw")}],
+                      dict(t.values), "zf-8hp70")
+    assert exact != pytest.approx(t.cost, rel=1e-9)  # the noise is in the cost
+
+
+@pytest.mark.parametrize(("value", "match"), [("-1.0", "speed_noise_rpm: expected a noise level >= 0"),
+                                              ("1.5", None)])
+def test_a_tuning_file_checks_its_scenarios_noise(tmp_path, capsys, value, match):
+    path = tmp_path / "pid-zf-8hp70-pous-7-8.toml"
+    assert main(["tune", "-c", "pid", "--shift", "7-8", "--gearbox", "zf-8hp70", "--point", "2000:150", "--screen",
+                 "2", "--evaluations", "3", "--noise", "2", "--write", str(path)]) == 0
+    capsys.readouterr()
+    text = path.read_text().replace("speed_noise_rpm = 2.0", f"speed_noise_rpm = {value}")
+    path.write_text(text)
+    if match is None:
+        assert load_tuning(path).scenarios[0]["speed_noise_rpm"] == 1.5
+    else:
+        with pytest.raises(TuningFileError, match=match):
+            load_tuning(path)
+
+
+def test_tune_refuses_a_negative_noise(capsys):
+    assert main(["tune", "-c", "pid", "--shift", "3-4", "--noise", "-2"]) == 2
+    assert "--noise must be a speed-sensor noise in [0, 100] rpm" in capsys.readouterr().err
