@@ -38,7 +38,15 @@ from shift_control.estimation import EstimatingController, EstimatorModel, Estim
 from shift_control.phases import manipulated_clutch
 
 from .files import atomic_output
-from .scenarios import GEARBOX_PREFIX, ShiftScenario, final_locked, gear_numbers, output_speed_signal, run_shift
+from .scenarios import (
+    GEARBOX_PREFIX,
+    REAL_SENSOR_NOISE_RPM,
+    ShiftScenario,
+    final_locked,
+    gear_numbers,
+    output_speed_signal,
+    run_shift,
+)
 
 __all__ = [
     "EXPERIMENT_VARIATIONS",
@@ -56,24 +64,6 @@ __all__ = [
 
 T_START = 0.3
 """Time before the shift starts [s] in which the estimator watches the old gear (the controllers' ``t_start``)."""
-
-REAL_SENSOR_NOISE_RPM = 2.0
-r"""Speed-sensor noise of a real TCU [rpm, 1 sigma] used by the experiment.
-
-An active (Hall) speed sensor on a ferromagnetic encoder wheel of the shaft (e.g. Continental's
-3-wire transmission speed sensor) gives one edge per tooth; with 48 teeth at 2500 rpm that is
-2000 edges/s, 20 per 10 ms sample, and the speed is the angle of the whole teeth over the time
-between their first and last edges (timer capture, 1 us: 1e-4 of 10 ms, 0.25 rpm).  The error
-is then set by the tooth pitch error of a sintered wheel, about 0.5 % of the 7.5 deg pitch at
-each end of the 150 deg window, :math:`\sqrt 2 \cdot 0.0375/150 = 0.035\,\%`, 0.9 rpm, plus the
-sensor's edge jitter; 2 rpm (0.08 %) is a conservative round value.  The error model, speed from
-time-stamped cog edges with the timer's quantization and the wheel's manufacturing (pitch) errors
-as the two sources, is that of F. Gustafsson, "Rotational speed sensors: limitations,
-pre-processing and automotive applications", *IEEE Instrumentation & Measurement Magazine* 13(2),
-16-23, 2010 (doi:10.1109/MIM.2010.5438333); the numbers (48 teeth, 1 us capture, 0.5 % pitch error)
-are assumptions of a typical transmission wheel, not quoted from it, so the value is reasoned, not
-measured."""
-
 
 ADAPTING_CONTROLLERS = ("mimo_mpc", "mpc", "pid")
 """The controller ids a sequence runs: the closed loops the estimator and the learnt values were built and measured

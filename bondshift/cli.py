@@ -425,6 +425,8 @@ def adapt(
 
 TUNABLE_IDS = ("pid", "mpc", "mimo_mpc")
 """The ids ``tune --help`` names (``bondshift.tune_command.TUNABLE``, compared by the startup test)."""
+TUNE_NOISE_RPM = 2.0
+"""``tune --noise``'s default (``bondshift.results.TUNING_NOISE_RPM``, compared by the startup test)."""
 
 
 @app.command()
@@ -450,9 +452,9 @@ def tune(
     ] = None,
     every: Annotated[bool, typer.Option("--all", help="Every shift between neighbouring gears, up and down, each "
                                         "power-on and power-off, at its type's two points: one file each.")] = False,
-    noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise in the cost's shifts [rpm, 1 sigma]: "
-                                         "tune for the car's sensors (a real one's is about 2; 0, as the shipped "
-                                         "tunings were found: none).")] = 0.0,
+    noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise in the cost's shifts [rpm, 1 sigma], "
+                                         "each point a draw of its own: a real sensor's, as the shipped tunings "
+                                         "are found (0: exact speeds).")] = TUNE_NOISE_RPM,
     skips: Annotated[bool, typer.Option("--skips", help="With --all: also every shift that skips gears and one "
                                         "element swap makes (e.g. 7-5), up and down.")] = False,
     workers: Annotated[int, typer.Option("--workers", help="With --all: Dask worker processes of a LocalCluster "

@@ -5,7 +5,8 @@ speed sensors are not exact (about 2 rpm, 1 sigma: :data:`bondshift.adapt.REAL_S
 This check runs each case of experiment 6 (every single-swap shift between neighbouring gears of the
 seven-speed in its types, the 8HP's upshifts POUS and downshifts PFDS, both operating points of the
 type, :data:`bondshift.results.POINTS`) with each controller's default tuning (what ``bondshift
-simulate`` runs) once on exact speeds and ``draws`` times with the noise (a draw of its own each),
+simulate`` runs) once on exact speeds and ``draws`` times with the noise (a draw of its own each, none
+of them one a tuning search used: :data:`FIRST_DRAW`),
 and reports the peak jerk: exact, the worst noisy draw, their ratio, and whether the MIMO MPC's worst
 noisy shift is still below the PID's worst.
 
@@ -20,7 +21,11 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
-__all__ = ["noise_cases", "noise_check", "noise_summary"]
+__all__ = ["FIRST_DRAW", "noise_cases", "noise_check", "noise_summary"]
+
+FIRST_DRAW = 100
+"""The first noise draw of the check: draws the tuning searches never saw (theirs are 0, 1, ... per scenario,
+:func:`bondshift.results.with_noise`), so a tuning cannot pass by having learnt its noise."""
 
 
 def noise_cases(gearbox: str = "") -> list[tuple[str, str, object, int, object]]:
@@ -78,7 +83,7 @@ def noise_check(gearboxes: Sequence[str] = ("", "zf-8hp70"), controllers: Sequen
                    "label": point.label()}
             for c in controllers:
                 row[f"{c}_exact"] = _peak_jerk(c, sc)
-                row[f"{c}_noisy"] = max(_peak_jerk(c, replace(sc, speed_noise_rpm=noise, noise_draw=d))
+                row[f"{c}_noisy"] = max(_peak_jerk(c, replace(sc, speed_noise_rpm=noise, noise_draw=FIRST_DRAW + d))
                                         for d in range(draws))
             rows.append(row)
             if progress:

@@ -39,7 +39,7 @@ from shift_control.phases import ShiftType
 from shift_control.strategy import all_single_step_shifts
 
 from .files import write_text_atomic
-from .scenarios import ShiftScenario
+from .scenarios import REAL_SENSOR_NOISE_RPM, ShiftScenario
 
 __all__ = [
     "BASE_TUNINGS",
@@ -248,8 +248,24 @@ def tuning_scenario(record: Mapping, gearbox: str = "") -> ShiftScenario:
                          gearbox=gearbox, **extra)
 
 
-def type_records(shift_type: ShiftType | str) -> list[dict]:
-    """The tuning scenarios of a type's tuning: its :data:`TUNING_SCENARIOS` at its first point (:data:`POINTS`)."""
+TUNING_NOISE_RPM = REAL_SENSOR_NOISE_RPM
+"""Speed-sensor noise [rpm, 1 sigma] in the shifts of every tuning search (:func:`pair_records`,
+:func:`type_records`): a real sensor's (:data:`bondshift.scenarios.REAL_SENSOR_NOISE_RPM`), each scenario a draw of
+its own.  Since session 11: the tunings found on exact speeds amplified it (the 8HP's 6 -> 7 MIMO MPC from 0.5 to
+24-42 m/s^3 under 2 rpm, experiment 6b); 0 finds them the old way (``--noise 0``)."""
+
+
+def with_noise(records: list[dict], noise_rpm: float) -> list[dict]:
+    """``records`` with ``speed_noise_rpm`` and each its own ``noise_draw`` (its index) when ``noise_rpm`` > 0."""
+    if noise_rpm > 0:
+        for i, r in enumerate(records):
+            r.update(speed_noise_rpm=float(noise_rpm), noise_draw=i)
+    return records
+
+
+def type_records(shift_type: ShiftType | str, noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
+    """The tuning scenarios of a type's tuning: its :data:`TUNING_SCENARIOS` at its first point (:data:`POINTS`), with
+    the sensors' noise (:func:`with_noise`)."""
     t = ShiftType(shift_type)
     point = POINTS[t][0]
     out = []
@@ -257,7 +273,7 @@ def type_records(shift_type: ShiftType | str) -> list[dict]:
         sc = scenario_of(a, b, point)
         out.append({"from_gear": a, "to_gear": b, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return out
+    return with_noise(out, noise_rpm)
 
 
 # ============================================================================== tuning
@@ -283,15 +299,16 @@ def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[fl
     return box
 
 
-def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str, gearbox: str = "") -> list[dict]:
+def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str, gearbox: str = "",
+                 noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
     """The tuning scenarios of one gear pair of ``gearbox``: the shift at both operating points of its type
-    (:data:`POINTS`)."""
+    (:data:`POINTS`), with the sensors' noise (:func:`with_noise`)."""
     out = []
     for point in POINTS[ShiftType(shift_type)]:
         sc = scenario_of(from_gear, to_gear, point, gearbox)
         out.append({"from_gear": from_gear, "to_gear": to_gear, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return out
+    return with_noise(out, noise_rpm)
 
 
 def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any], gearbox: str = "",
@@ -387,7 +404,8 @@ def search_start(controller: str, box: Mapping[str, tuple[float, float]], base) 
 
 
 def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = True, n_screen: int = 16,
-              max_evaluations: int = 80, progress=None, sweep_points: int = 0) -> dict:
+              max_evaluations: int = 80, progress=None, sweep_points: int = 0,
+              noise_rpm: float = TUNING_NOISE_RPM) -> dict:
     """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its type tuning's procedure.
 
     :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values (``pid.toml``,
@@ -395,29 +413,31 @@ def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = T
     at the MIMO MPC's trajectory exponent), ``n_screen`` screening points (seed 0), ``max_evaluations`` in all
     (then an axis sweep of ``sweep_points`` levels per value, :func:`shift_control.tuning.log_search`'s step 4), on
     :func:`pair_cost` (0.4 s asked, the feasible profile's duration the target, the project's scales) over the
-    type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`).  ``planned``: as in
-    :func:`pair_cost`.  Returns what :func:`tune_pair` does.
+    type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`, with ``noise_rpm`` of speed-sensor
+    noise).  ``planned``: as in :func:`pair_cost`.  Returns what :func:`tune_pair` does.
     """
     from shift_control.tunings import tuning
 
     t = ShiftType(shift_type)
     base = tuning(controller, "default")
     box = type_box(controller, t)
-    return search_tuning(controller, type_records(t), base, box, search_start(controller, box, base), gearbox="",
+    return search_tuning(controller, type_records(t, noise_rpm), base, box, search_start(controller, box, base),
+                         gearbox="",
                          planned=planned, n_screen=n_screen, max_evaluations=max_evaluations, progress=progress,
                          sweep_points=sweep_points)
 
 
 def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, *, n_screen: int = 16,
               max_evaluations: int = 80, progress=None, gearbox: str = "", planned: bool = True,
-              sweep_points: int = 0, from_stored: bool = False) -> dict:
+              sweep_points: int = 0, from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> dict:
     """Tune ``controller`` (``pid`` or ``mimo_mpc``) on one gear pair: the procedure of :func:`tune_type`.
 
     :func:`shift_control.tuning.log_search` over :func:`pair_box` from the values of the type's
     base tuning (:data:`BASE_TUNINGS`, which also gives every setting not searched), ``n_screen``
     screening points (seed 0), ``max_evaluations`` in all (then the axis sweep of ``sweep_points`` levels per value,
     none by default), on :func:`pair_cost` over the pair at
-    both operating points of its type (:func:`pair_records`) of ``gearbox`` (empty: the seven-speed; the base
+    both operating points of its type (:func:`pair_records`, with ``noise_rpm`` of speed-sensor noise) of
+    ``gearbox`` (empty: the seven-speed; the base
     tuning is the seven-speed's type tuning there too).  The PID and the MIMO MPC of a pair are tuned by this one
     procedure on the same scenarios and cost.  ``planned``: as in :func:`pair_cost`.  ``from_stored``: start from
     the pair's stored tuning's values instead (a second round; ``start_name`` in the result names it, and a pair
@@ -441,7 +461,7 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
     start = all_tunings().get(key) if from_stored else base
     if start is None:
         raise KeyError(f"no stored tuning {key} to start from; tune the pair without from_stored first")
-    found = search_tuning(controller, pair_records(from_gear, to_gear, t, gearbox), base, box,
+    found = search_tuning(controller, pair_records(from_gear, to_gear, t, gearbox, noise_rpm), base, box,
                           search_start(controller, box, start), gearbox=gearbox, planned=planned, n_screen=n_screen,
                           max_evaluations=max_evaluations, progress=progress, sweep_points=sweep_points)
     return {**found, "start_name": start.key}
@@ -557,7 +577,22 @@ def _reproduce_options(found: Mapping, gearbox: str = "seven-speed") -> str:
         out += " --choose-path"
     elif not found.get("planned", True):
         out += " --without-path"
+    noise = records_noise(found.get("records", ()))
+    if noise != TUNING_NOISE_RPM:
+        out += f" --noise {noise:g}"
     return out
+
+
+def records_noise(records: Sequence[Mapping]) -> float:
+    """The speed-sensor noise [rpm] of a search's scenarios (0 when they have none)."""
+    return max((float(r.get("speed_noise_rpm", 0.0)) for r in records), default=0.0)
+
+
+def noise_text(records: Sequence[Mapping]) -> str:
+    """The plant clause on the sensors' noise of a tuning record ("" without noise)."""
+    noise = records_noise(records)
+    return (f"; white noise of {noise:g} rpm (1 sigma) on every speed the controller reads, each scenario a draw of "
+            "its own (bondshift.results.TUNING_NOISE_RPM)") if noise > 0 else ""
 
 
 def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, found: Mapping,
@@ -569,7 +604,8 @@ def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: st
     points = " and ".join(POINTS[t][i].label() for i in (0, 1))
     procedure = (
         f"plant: the {from_gear} -> {to_gear} {t.value} of the {gearbox} at {points} on the full powertrain "
-        "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration); "
+        "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration"
+        f"{noise_text(found['records'])}); "
         f"{COST_TEXT}, mean over the two points; {search_text(found, 'bondshift.results.tune_pair')}.  The pid and "
         "mimo_mpc tunings of this pair are found by this one procedure on the same scenarios.  The default of the "
         f"{from_gear} -> {to_gear} {t.value} of the {gearbox}.{choice_text(found)}")
@@ -586,7 +622,8 @@ def type_tuning_text(controller: str, shift_type: ShiftType | str, found: Mappin
     procedure = (
         f"plant: the {shifts} {t.value} of the seven-speed at {POINTS[t][0].label()} on the full powertrain "
         "(Coulomb friction, hydraulic actuators, dt 10 ms, simulated time bondshift.shift_types.simulated_duration: "
-        f"{durations} s); {COST_TEXT}, mean over the shifts; {search_text(found, 'bondshift.results.tune_type')}.  "
+        f"{durations} s{noise_text(found['records'])}); {COST_TEXT}, mean over the shifts; "
+        f"{search_text(found, 'bondshift.results.tune_type')}.  "
         f"The default of the {t.value} shifts without a tuning of their own.{choice_text(found)}")
     reproduce = f"python -m bondshift.results --tune {controller} {t.value}{_reproduce_options(found)}"
     return tuning_text(controller, t.value.lower(), t, found, date, pair=False, reproduce=reproduce,
@@ -931,6 +968,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "pair's search from its stored tuning (a second round) instead of the type's")
     ap.add_argument("--sweep-points", type=int, default=0, help="with --tune or --retune: levels per value of the "
                     "axis sweep after Nelder-Mead (0: none; shift_control.tuning.log_search step 4)")
+    ap.add_argument("--noise", type=float, default=TUNING_NOISE_RPM, help="with --tune or --retune: speed-sensor "
+                    f"noise of the cost's shifts [rpm, 1 sigma] ({TUNING_NOISE_RPM:g}; 0: exact speeds)")
     path = ap.add_mutually_exclusive_group()
     path.add_argument("--without-path", action="store_true", help="with --tune mimo_mpc: without its planned path")
     path.add_argument("--choose-path", action="store_true", help="with --tune mimo_mpc: search with and without the "
@@ -945,7 +984,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.tune or args.retune:
         try:
             jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox, args.sweep_points,
-                                args.from_stored) if args.retune else [_tune_job(args)])
+                                args.from_stored, args.noise) if args.retune else [_tune_job(args)])
         except (KeyError, ValueError) as exc:
             ap.error(" ".join(str(exc.args[0] if exc.args else exc).split()))  # a KeyError's own text, unquoted
         for job in jobs:
@@ -1059,19 +1098,22 @@ def _tune_job(args) -> dict:
     if pair is not None:  # before any search: a gearbox without a tag, an unknown gear or gearbox
         pair_tuning_name(kind, *pair, args.gearbox)
         pair_records(*pair, kind, args.gearbox)
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise ValueError(f"--noise must be a speed-sensor noise >= 0 rpm, found {args.noise!r}")
     return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
             "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
             "n_screen": args.n_screen, "max_evaluations": args.max_evaluations, "sweep_points": args.sweep_points,
-            "from_stored": args.from_stored}
+            "from_stored": args.from_stored, "noise_rpm": args.noise}
 
 
 def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str = "", sweep_points: int = 0,
-                from_stored: bool = False) -> list[dict]:
+                from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
     """The searches that renew every stored tuning of ``types`` and ``controllers``: each type's, then its pairs'.
 
     A job is ``controller``, ``type``, ``pair`` (None for the type's tuning), ``gearbox``, ``path`` (``"with"``,
     ``"without"`` or ``"choose"``: the MIMO MPC's planned path of a PFUS is chosen by the search,
-    :func:`choosing_path`) and the search's ``n_screen``, ``max_evaluations`` and ``sweep_points``.  Type tunings
+    :func:`choosing_path`) and the search's ``n_screen``, ``max_evaluations``, ``sweep_points`` and ``noise_rpm``
+    (the sensors' noise in its scenarios).  Type tunings
     exist for PFDS, PODS and PFUS of the seven-speed (``pid``, ``mpc``, ``mimo_mpc``); pair tunings of ``pid`` and
     ``mimo_mpc`` for the pairs of :data:`PAIR_TUNINGS` (:data:`GEARBOX_PAIR_TUNINGS` with ``gearbox``).
 
@@ -1088,7 +1130,7 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
                 raise ValueError(f"no tunings of {cid!r} to renew; ids: {', '.join(SEARCH_BOXES)}")
             path = "choose" if cid == "mimo_mpc" and t is ShiftType.PFUS else "with"
             job = {"controller": cid, "type": t, "gearbox": gearbox, "path": path, "n_screen": 16,
-                   "max_evaluations": 80, "sweep_points": sweep_points}
+                   "max_evaluations": 80, "sweep_points": sweep_points, "noise_rpm": noise_rpm}
             if not gearbox and t in TUNING_SCENARIOS:
                 jobs.append({**job, "pair": None})
             if cid == "mpc":
@@ -1098,8 +1140,12 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
     return sorted(jobs, key=lambda j: j["pair"] is not None)  # the types first: the pairs start from them
 
 
-def stored_is_better(key: str, cost: float, rel_tolerance: float = 1e-3) -> str:
+def stored_is_better(key: str, cost: float, rel_tolerance: float = 1e-3, records: Sequence[Mapping] | None = None
+                     ) -> str:
     """Why the stored tuning ``key`` is kept instead of a new search's result of ``cost`` ("" if it is not).
+
+    ``records`` are the search's scenarios: a stored tuning measured on others (exact speeds where the search had
+    the sensors' noise) is never kept, its record would not say what its file is for.
 
     It is kept when it still reproduces its recorded cost (within ``rel_tolerance``, as
     ``tests/test_tunings.py`` asks: the controllers did not change under it) and that cost is not
@@ -1112,6 +1158,8 @@ def stored_is_better(key: str, cost: float, rel_tolerance: float = 1e-3) -> str:
     stored = all_tunings().get(key)
     if stored is None or tuple(stored.durations) != (TARGET,):  # another procedure's (the 3 -> 4's at 0.3-0.5 s)
         return ""
+    if records is not None and [dict(r) for r in stored.scenarios] != [dict(r) for r in records]:
+        return ""  # found on other scenarios (their noise, their points)
     again = pair_cost(stored.controller, stored.scenarios, stored.values, "" if stored.gearbox == "seven-speed"
                       else stored.gearbox, stored.planned)
     if abs(again - stored.cost) > rel_tolerance * stored.cost or stored.cost > cost:
@@ -1126,7 +1174,7 @@ def _run_tune_job(job: Mapping, write: str | None) -> dict:
 
     cid, t, pair, gb = job["controller"], job["type"], job["pair"], job["gearbox"]
     kw = {"n_screen": job["n_screen"], "max_evaluations": job["max_evaluations"],
-          "sweep_points": job.get("sweep_points", 0)}
+          "sweep_points": job.get("sweep_points", 0), "noise_rpm": job.get("noise_rpm", TUNING_NOISE_RPM)}
     if pair is None:
         tune, args = tune_type, (cid, t)
     else:
@@ -1140,7 +1188,7 @@ def _run_tune_job(job: Mapping, write: str | None) -> dict:
           f"{found['screen_cost']:.6f}, {found['n_evaluations']} evaluations, {found['wall_s']:.0f} s, planned path "
           f"{found['planned']}{other})", flush=True)
     name = t.value.lower() if pair is None else pair_tuning_name(t, *pair, gb)
-    kept = stored_is_better(f"{cid}-{name}", found["cost"])
+    kept = stored_is_better(f"{cid}-{name}", found["cost"], records=found["records"])
     if kept:
         print(f"kept the stored {cid}-{name}: {kept}", flush=True)
     elif write:

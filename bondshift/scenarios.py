@@ -41,6 +41,7 @@ from simulator.results import Results
 
 __all__ = [
     "COAST_TOLERANCE",
+    "REAL_SENSOR_NOISE_RPM",
     "ScenarioError",
     "SensedController",
     "ShiftRun",
@@ -60,6 +61,24 @@ __all__ = [
     "steady_state",
     "tidy_signals",
 ]
+
+REAL_SENSOR_NOISE_RPM = 2.0
+r"""Speed-sensor noise of a real TCU [rpm, 1 sigma]: what the adaptation experiment, the noise check and the
+tunings assume.
+
+An active (Hall) speed sensor on a ferromagnetic encoder wheel of the shaft (e.g. Continental's
+3-wire transmission speed sensor) gives one edge per tooth; with 48 teeth at 2500 rpm that is
+2000 edges/s, 20 per 10 ms sample, and the speed is the angle of the whole teeth over the time
+between their first and last edges (timer capture, 1 us: 1e-4 of 10 ms, 0.25 rpm).  The error
+is then set by the tooth pitch error of a sintered wheel, about 0.5 % of the 7.5 deg pitch at
+each end of the 150 deg window, :math:`\sqrt 2 \cdot 0.0375/150 = 0.035\,\%`, 0.9 rpm, plus the
+sensor's edge jitter; 2 rpm (0.08 %) is a conservative round value.  The error model, speed from
+time-stamped cog edges with the timer's quantization and the wheel's manufacturing (pitch) errors
+as the two sources, is that of F. Gustafsson, "Rotational speed sensors: limitations,
+pre-processing and automotive applications", *IEEE Instrumentation & Measurement Magazine* 13(2),
+16-23, 2010 (doi:10.1109/MIM.2010.5438333); the numbers (48 teeth, 1 us capture, 0.5 % pitch error)
+are assumptions of a typical transmission wheel, not quoted from it, so the value is reasoned, not
+measured."""
 
 GEARBOX_PREFIX = "gearbox."
 LOCKUP = "LU"

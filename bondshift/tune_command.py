@@ -28,7 +28,7 @@ from pathlib import Path
 
 from shift_control.phases import ShiftType
 
-from .results import POINTS, Point
+from .results import POINTS, TUNING_NOISE_RPM, Point
 
 __all__ = ["TUNABLE", "TuneError", "TuneRequest", "all_requests", "parse_point", "run_tune", "skip_shifts",
            "tune_request", "tuning_file_text"]
@@ -67,9 +67,9 @@ class TuneRequest:
     n_screen, max_evaluations
         The search's screened points (x0 and Sobol) and its evaluations in all.
     noise_rpm
-        White noise on every speed the controller reads [rpm, 1 sigma] in the cost's shifts (0: none, as the
-        shipped tunings were found; :data:`bondshift.adapt.REAL_SENSOR_NOISE_RPM` is a real sensor's); each
-        point has its own draw.
+        White noise on every speed the controller reads [rpm, 1 sigma] in the cost's shifts, each point a draw of
+        its own (default :data:`bondshift.results.TUNING_NOISE_RPM`, a real sensor's, as the shipped tunings are
+        found; 0: exact speeds).
     """
 
     controller: str
@@ -80,7 +80,7 @@ class TuneRequest:
     points: tuple[Point, ...]
     n_screen: int = 16
     max_evaluations: int = 80
-    noise_rpm: float = 0.0
+    noise_rpm: float = TUNING_NOISE_RPM
 
     @property
     def name(self) -> str:
@@ -119,7 +119,8 @@ def parse_point(text: str) -> Point:
     return Point(rpm, value)
 
 
-def _request_problems(controller: str, n_screen: int, max_evaluations: int, noise_rpm: float = 0.0) -> list[str]:
+def _request_problems(controller: str, n_screen: int, max_evaluations: int,
+                      noise_rpm: float = TUNING_NOISE_RPM) -> list[str]:
     """What is wrong with the parts of a request that every shift shares: the controller, the search budget and the
     sensor noise."""
     problems = []
@@ -140,7 +141,7 @@ def _request_problems(controller: str, n_screen: int, max_evaluations: int, nois
 
 def tune_request(controller: str, shift: str, *, shift_type: str | None = None, gearbox: str = "",
                  points: Sequence[str] = (), n_screen: int = 16, max_evaluations: int = 80,
-                 noise_rpm: float = 0.0) -> TuneRequest:
+                 noise_rpm: float = TUNING_NOISE_RPM) -> TuneRequest:
     """Check a tuning request before any simulation; every problem found is reported at once.
 
     Without ``points`` the type's two operating points of experiment 6 (:data:`bondshift.results.POINTS`) are
@@ -215,16 +216,14 @@ def _check_engine_range(a: str, b: str, points: Sequence[Point], gearbox: str) -
 
 
 def _records(req: TuneRequest) -> list[dict]:
-    from .results import scenario_of
+    from .results import scenario_of, with_noise
 
     out = []
-    for i, p in enumerate(req.points):
+    for p in req.points:
         sc = scenario_of(req.from_gear, req.to_gear, p, req.gearbox)
         out.append({"from_gear": req.from_gear, "to_gear": req.to_gear, "engine_speed_rpm": p.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-        if req.noise_rpm > 0:  # the sensors' noise, a draw of its own at each point
-            out[-1].update(speed_noise_rpm=float(req.noise_rpm), noise_draw=i)
-    return out
+    return with_noise(out, req.noise_rpm)  # the sensors' noise, a draw of its own at each point
 
 
 def chooses_path(req: TuneRequest) -> bool:
@@ -330,7 +329,7 @@ def reproduce_command(req: TuneRequest) -> str:
     gearbox = f" --gearbox {gearbox_reference(req.gearbox)}" if req.gearbox else ""
     budget = "" if (req.n_screen, req.max_evaluations) == (16, 80) else (
         f" --screen {req.n_screen} --evaluations {req.max_evaluations}")
-    noise = f" --noise {req.noise_rpm:g}" if req.noise_rpm > 0 else ""
+    noise = f" --noise {req.noise_rpm:g}" if req.noise_rpm != TUNING_NOISE_RPM else ""
     return (f"bondshift tune -c {req.controller} --shift {req.from_gear}-{req.to_gear} --type {req.shift_type.value}"
             f"{gearbox} {points}{budget}{noise}")
 
@@ -408,7 +407,7 @@ ALL_TYPES = {True: (ShiftType.POUS, ShiftType.PFUS), False: (ShiftType.PODS, Shi
 
 
 def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_evaluations: int = 80,
-                 skips: bool = False, noise_rpm: float = 0.0) -> tuple[list[TuneRequest], list[str]]:
+                 skips: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> tuple[list[TuneRequest], list[str]]:
     """The requests of ``tune --all``: every shift between neighbouring forward gears, up and down, in both types.
 
     With ``skips`` also every shift that skips gears and is a single swap (:func:`skip_shifts`: the seven-speed's
@@ -478,7 +477,7 @@ def _tune_task(req: TuneRequest) -> dict:
 
 def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_evaluations: int,
                  as_json: bool, *, workers: int = 1, scheduler: str | None = None, skips: bool = False,
-                 noise_rpm: float = 0.0) -> str:
+                 noise_rpm: float = TUNING_NOISE_RPM) -> str:
     """``bondshift tune --all``: every request of :func:`all_requests` run and written into ``folder``.
 
     ``skips``: the shifts that skip gears too (``--all --skips``); ``noise_rpm``: the sensors' noise in the cost.

@@ -304,7 +304,8 @@ def test_a_job_that_cannot_be_pickled_is_drawn_in_the_command_s_own_process(tmp_
 def test_the_static_help_lists_follow_the_registries():
     # written out in bondshift.cli so that --help imports neither the registry nor numpy
     from bondshift.adapt import ADAPTING_CONTROLLERS
-    from bondshift.cli import ADAPTING_IDS, CONTROLLER_IDS, FRICTION_LAWS, TUNABLE_IDS
+    from bondshift.cli import ADAPTING_IDS, CONTROLLER_IDS, FRICTION_LAWS, TUNABLE_IDS, TUNE_NOISE_RPM
+    from bondshift.results import TUNING_NOISE_RPM
     from bondshift.tune_command import TUNABLE
     from gearbox_models.friction import FRICTION_MODELS
     from shift_control.registry import CONTROLLERS
@@ -312,6 +313,7 @@ def test_the_static_help_lists_follow_the_registries():
     assert CONTROLLER_IDS == tuple(CONTROLLERS)
     assert ADAPTING_IDS == ADAPTING_CONTROLLERS
     assert TUNABLE_IDS == TUNABLE
+    assert TUNE_NOISE_RPM == TUNING_NOISE_RPM
     assert FRICTION_LAWS == tuple(FRICTION_MODELS)
     _, out = _loaded_after(["simulate", "--help"])
     assert "ramp, pid, mpc, mimo_mpc or pid_trajectory." in " ".join(out.split())

@@ -39,7 +39,7 @@ def test_tune_with_the_sensors_noise_records_it_and_reproduces_its_cost(tmp_path
     assert main(["tune", "-c", "pid", "--shift", "7-8", "--gearbox", "zf-8hp70", "--point", "2000:150", "--screen",
                  "2", "--evaluations", "3", "--noise", "2", "--write", str(path), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["reproduce"].endswith("--noise 2")
+    assert "--noise" not in doc["reproduce"]  # the default: the shipped tunings' procedure
     t = load_tuning(path)
     assert t.scenarios[0]["speed_noise_rpm"] == 2.0 and t.scenarios[0]["noise_draw"] == 0
     assert "white noise of 2 rpm" in t.procedure
@@ -69,3 +69,11 @@ def test_a_tuning_file_checks_its_scenarios_noise(tmp_path, capsys, value, match
 def test_tune_refuses_a_negative_noise(capsys):
     assert main(["tune", "-c", "pid", "--shift", "3-4", "--noise", "-2"]) == 2
     assert "--noise must be a speed-sensor noise in [0, 100] rpm" in capsys.readouterr().err
+
+
+def test_tune_on_exact_speeds_says_so_in_its_reproduce_line(tmp_path, capsys):
+    path = tmp_path / "pid-zf-8hp70-pous-7-8.toml"
+    assert main(["tune", "-c", "pid", "--shift", "7-8", "--gearbox", "zf-8hp70", "--point", "2000:150", "--screen",
+                 "2", "--evaluations", "3", "--noise", "0", "--json", "--write", str(path)]) == 0
+    assert json.loads(capsys.readouterr().out)["reproduce"].endswith("--noise 0")
+    assert "speed_noise_rpm" not in load_tuning(path).scenarios[0]
