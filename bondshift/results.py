@@ -892,6 +892,34 @@ def summary(rows: Sequence[Mapping]) -> dict:
                             for r in rows if r.get("ramp_better_than")]}
 
 
+def type_summary(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
+    """Per shift type: rows, rows met, at equal duration (within 10 %), a kick-down's response within 1.10 x, jerk
+    within 0.70 x, heat within 0.80 x, and the ranges of the MIMO/PID ratios."""
+    head = ["type", "rows", "met", "equal duration", "response <= 1.10 x", "jerk <= 0.70 x", "heat <= 0.80 x",
+            "MIMO/PID jerk", "MIMO/PID heat", "MIMO/PID T", "MIMO/PID response"]
+    body = []
+    for kind in dict.fromkeys(r["type"] for r in rows):
+        rs = [r for r in rows if r["type"] == kind and "jerk_ratio" in r]
+
+        def span(key, rs=rs):
+            v = [r[key] for r in rs if key in r]
+            return f"{min(v):.2f}-{max(v):.2f}" if v else "-"
+
+        responses = [r for r in rs if "response_ratio" in r]
+        body.append([kind, str(len(rs)), str(sum(bool(r.get("met")) for r in rs)),
+                     str(sum(abs(r["duration_ratio"] - 1.0) <= EQUAL_DURATION for r in rs)),
+                     str(sum(r["response_ratio"] <= 1.0 + EQUAL_RESPONSE for r in responses)) if responses else "-",
+                     str(sum(r["jerk_ratio"] <= JERK_TARGET for r in rs)),
+                     str(sum(r["heat_ratio"] <= HEAT_TARGET for r in rs)), span("jerk_ratio"), span("heat_ratio"),
+                     span("duration_ratio"), span("response_ratio")])
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
+                          *("| " + " | ".join(b) + " |" for b in body)])
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    return "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
+                      *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+
+
 def _cell(m: Mapping) -> str:
     if "error" in m:
         return "error"
@@ -1003,6 +1031,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               "vN violations, TO phase timeout, fN solver failures, RL landing re-planned (overdue), EQ T asked "
               "again for the PID's speed phase [s], u U with U of the input torque (equal_duration_run)\n")
         print(format_rows(rows, markdown=args.markdown))
+        print("\n" + type_summary(rows, markdown=args.markdown))
         print(f"\ntarget met in {s['met']} of {s['cases']} cases ({100 * s['share']:.0f} %); MIMO MPC not clean in: "
               f"{'; '.join(s['mimo_not_clean']) or 'none'}; ramp better than a closed loop in: "
               f"{'; '.join(s['ramp_better']) or 'none'}")

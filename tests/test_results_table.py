@@ -221,3 +221,13 @@ def test_the_5_4_kick_down_is_compared_at_the_pid_s_torque_response():
     assert prompt["reinstatement_asked"] and prompt["reinstatement_s"] < 0.3
     assert row["response_in_time"] and row["equal_duration"] and R._good(prompt)
     assert prompt["peak_jerk_mps3"] > late["peak_jerk_mps3"]  # the steeper rise costs jerk
+
+
+def test_the_type_summary_counts_each_criterion_per_type():
+    rows = [{"type": "POUS", "met": True, "duration_ratio": 1.0, "jerk_ratio": 0.5, "heat_ratio": 0.7},
+            {"type": "POUS", "met": False, "duration_ratio": 1.2, "jerk_ratio": 0.9, "heat_ratio": 0.9},
+            {"type": "PODS", "met": False, "duration_ratio": 1.0, "jerk_ratio": 0.6, "heat_ratio": 0.5,
+             "response_ratio": 1.3}]
+    text = R.type_summary(rows, markdown=True)
+    assert "| POUS | 2 | 1 | 1 | - | 1 | 1 | 0.50-0.90 | 0.70-0.90 | 1.00-1.20 | - |" in text
+    assert "| PODS | 1 | 0 | 1 | 0 | 1 | 1 | 0.60-0.60 | 0.50-0.50 | 1.00-1.00 | 1.30-1.30 |" in text
