@@ -452,9 +452,9 @@ def tune(
     ] = None,
     every: Annotated[bool, typer.Option("--all", help="Every shift between neighbouring gears, up and down, each "
                                         "power-on and power-off, at its type's two points: one file each.")] = False,
-    noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise in the cost's shifts [rpm, 1 sigma], "
-                                         "each point a draw of its own: a real sensor's, as the shipped tunings "
-                                         "are found (0: exact speeds).")] = TUNE_NOISE_RPM,
+    noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise [rpm, 1 sigma]: each point runs on "
+                                         "exact speeds and once more with it, as the shipped tunings are found (0: "
+                                         "exact speeds only).")] = TUNE_NOISE_RPM,
     skips: Annotated[bool, typer.Option("--skips", help="With --all: also every shift that skips gears and one "
                                         "element swap makes (e.g. 7-5), up and down.")] = False,
     workers: Annotated[int, typer.Option("--workers", help="With --all: Dask worker processes of a LocalCluster "

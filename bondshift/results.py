@@ -249,18 +249,21 @@ def tuning_scenario(record: Mapping, gearbox: str = "") -> ShiftScenario:
 
 
 TUNING_NOISE_RPM = REAL_SENSOR_NOISE_RPM
-"""Speed-sensor noise [rpm, 1 sigma] in the shifts of every tuning search (:func:`pair_records`,
-:func:`type_records`): a real sensor's (:data:`bondshift.scenarios.REAL_SENSOR_NOISE_RPM`), each scenario a draw of
-its own.  Since session 11: the tunings found on exact speeds amplified it (the 8HP's 6 -> 7 MIMO MPC from 0.5 to
-24-42 m/s^3 under 2 rpm, experiment 6b); 0 finds them the old way (``--noise 0``)."""
+"""Speed-sensor noise [rpm, 1 sigma] of every tuning search (:func:`pair_records`, :func:`type_records`): each
+operating point is run on exact speeds and once more with a real sensor's noise
+(:data:`bondshift.scenarios.REAL_SENSOR_NOISE_RPM`, a draw of its own), and the cost is the mean of both: a tuning
+must be good on the nominal plant and hold under the sensors' noise.  Since session 11: the tunings found on exact
+speeds alone amplified it (the 8HP's 6 -> 7 MIMO MPC from 0.5 to 24-42 m/s^3 under 2 rpm, experiment 6b), and
+tuned on noisy runs alone the 8HP's 1 -> 2 MIMO MPC had a violation sample on exact speeds; 0 searches on exact
+speeds only (``--noise 0``)."""
 
 
 def with_noise(records: list[dict], noise_rpm: float) -> list[dict]:
-    """``records`` with ``speed_noise_rpm`` and each its own ``noise_draw`` (its index) when ``noise_rpm`` > 0."""
-    if noise_rpm > 0:
-        for i, r in enumerate(records):
-            r.update(speed_noise_rpm=float(noise_rpm), noise_draw=i)
-    return records
+    """``records`` and, when ``noise_rpm`` > 0, each once more with ``speed_noise_rpm`` and its own ``noise_draw``
+    (its index)."""
+    if noise_rpm <= 0:
+        return records
+    return records + [{**r, "speed_noise_rpm": float(noise_rpm), "noise_draw": i} for i, r in enumerate(records)]
 
 
 def type_records(shift_type: ShiftType | str, noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
@@ -591,8 +594,8 @@ def records_noise(records: Sequence[Mapping]) -> float:
 def noise_text(records: Sequence[Mapping]) -> str:
     """The plant clause on the sensors' noise of a tuning record ("" without noise)."""
     noise = records_noise(records)
-    return (f"; white noise of {noise:g} rpm (1 sigma) on every speed the controller reads, each scenario a draw of "
-            "its own (bondshift.results.TUNING_NOISE_RPM)") if noise > 0 else ""
+    return (f"; each point on exact speeds and once more with white noise of {noise:g} rpm (1 sigma) on every speed "
+            "the controller reads, a draw of its own (bondshift.results.TUNING_NOISE_RPM)") if noise > 0 else ""
 
 
 def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, found: Mapping,

@@ -67,9 +67,9 @@ class TuneRequest:
     n_screen, max_evaluations
         The search's screened points (x0 and Sobol) and its evaluations in all.
     noise_rpm
-        White noise on every speed the controller reads [rpm, 1 sigma] in the cost's shifts, each point a draw of
-        its own (default :data:`bondshift.results.TUNING_NOISE_RPM`, a real sensor's, as the shipped tunings are
-        found; 0: exact speeds).
+        White noise on every speed the controller reads [rpm, 1 sigma]: each point runs on exact speeds and once
+        more with it, a draw of its own (default :data:`bondshift.results.TUNING_NOISE_RPM`, a real sensor's, as
+        the shipped tunings are found; 0: exact speeds only).
     """
 
     controller: str
@@ -223,7 +223,7 @@ def _records(req: TuneRequest) -> list[dict]:
         sc = scenario_of(req.from_gear, req.to_gear, p, req.gearbox)
         out.append({"from_gear": req.from_gear, "to_gear": req.to_gear, "engine_speed_rpm": p.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return with_noise(out, req.noise_rpm)  # the sensors' noise, a draw of its own at each point
+    return with_noise(out, req.noise_rpm)  # each point exact and once more with the sensors' noise
 
 
 def chooses_path(req: TuneRequest) -> bool:
@@ -354,8 +354,8 @@ def tuning_file_text(found: dict, date: str | None = None) -> str:
         f"plant: the {req.from_gear} -> {req.to_gear} {req.shift_type.value} of the {req.gearbox_name} at {points} "
         "on the full powertrain (Coulomb friction, hydraulic actuators, dt 10 ms, simulated time "
         "bondshift.shift_types.simulated_duration"
-        + (f"; white noise of {req.noise_rpm:g} rpm (1 sigma) on every speed the controller reads, a draw of its "
-           "own at each point" if req.noise_rpm > 0 else "")
+        + (f"; each point on exact speeds and once more with white noise of {req.noise_rpm:g} rpm (1 sigma) on "
+           "every speed the controller reads, a draw of its own" if req.noise_rpm > 0 else "")
         + f"); {COST_TEXT}, mean over the points; "
         f"{search_text(found, 'bondshift tune (bondshift.tune_command.run_tune)')}.  The shipped default of this "
         f"shift, {found['default_name']}.toml, costs {found['default_cost']:.4f} on the same points"

@@ -15,16 +15,38 @@ def test_the_cases_are_experiment_6s():
     assert {c[2].value for c in hp} == {"POUS", "PFDS"}
 
 
-def test_the_check_tells_a_robust_tuning_from_one_that_amplifies_noise():
+def test_the_renewed_tunings_hold_under_the_sensors_noise():
     rows = noise_check(("", "zf-8hp70"), shifts=["3-4", "6-7"], draws=2)
     by = {(r["gearbox"], r["shift"], r["type"], r["point"]): r for r in rows}
-    robust = by[("seven-speed", "3-4", "POUS", 1)]
-    fragile = by[("zf-8hp70", "6-7", "POUS", 1)]
-    assert robust["mimo_mpc_noisy"] < 1.3 * robust["mimo_mpc_exact"]
-    assert fragile["mimo_mpc_noisy"] > 5 * fragile["mimo_mpc_exact"]  # the 8HP 6-7 tuning, found on exact speeds
-    assert fragile["pid_noisy"] < 1.1 * fragile["pid_exact"]
+    for key in (("seven-speed", "3-4", "POUS", 1), ("zf-8hp70", "6-7", "POUS", 1), ("zf-8hp70", "6-7", "POUS", 2)):
+        r = by[key]
+        assert r["mimo_mpc_noisy"] < 3.0 * r["mimo_mpc_exact"], key  # 84 x before the noise was in the cost
+        assert r["mimo_mpc_noisy"] < r["pid_noisy"], key
+        assert r["pid_noisy"] < 1.1 * r["pid_exact"], key
     text = noise_summary(rows, markdown=True)
-    assert "| zf-8hp70 | 6-7 | POUS | 2500 rpm / 250 N m |" in text and "yes / no" in text
+    assert "| zf-8hp70 | 6-7 | POUS | 2500 rpm / 250 N m |" in text and "yes / yes" in text
+
+
+def test_the_exact_speed_optimum_of_the_8hp_6_7_amplifies_the_noise():
+    """Why the noise is in the cost: the values session 10's search found on exact speeds (its move weight at the
+    bottom of its box) swing the oncoming clutch on 2 rpm of noise."""
+    from dataclasses import replace
+
+    from bondshift.compare import make_controller
+    from bondshift.results import POINTS, scenario_of
+    from bondshift.scenarios import run_shift
+    from shift_control.phases import ShiftType
+
+    exact_optimum = {"q_output": 0.0375, "r_clutch": 0.294, "r_engine": 1.72, "r_du_clutch": 0.05,
+                     "r_du_engine": 16.5, "disturbance_noise": 1.33, "trajectory_handover_time": 0.192,
+                     "trajectory_exponent": 4.66}
+    sc = scenario_of("6", "7", POINTS[ShiftType.POUS][0], "zf-8hp70")
+
+    def jerk(s):
+        return run_shift(s, make_controller("mimo_mpc", s, s.pedal, exact_optimum), "mimo_mpc").metrics[
+            "peak_jerk_mps3"]
+
+    assert jerk(replace(sc, speed_noise_rpm=2.0, noise_draw=100)) > 5.0 * jerk(sc)
 
 
 def test_bad_noise_settings_are_refused():
@@ -41,13 +63,14 @@ def test_tune_with_the_sensors_noise_records_it_and_reproduces_its_cost(tmp_path
     doc = json.loads(capsys.readouterr().out)
     assert "--noise" not in doc["reproduce"]  # the default: the shipped tunings' procedure
     t = load_tuning(path)
-    assert t.scenarios[0]["speed_noise_rpm"] == 2.0 and t.scenarios[0]["noise_draw"] == 0
-    assert "white noise of 2 rpm" in t.procedure
+    exact, noisy = t.scenarios  # the point on exact speeds, then once more with the sensors' noise
+    assert "speed_noise_rpm" not in exact and noisy["speed_noise_rpm"] == 2.0 and noisy["noise_draw"] == 0
+    assert {k: v for k, v in noisy.items() if k not in ("speed_noise_rpm", "noise_draw")} == exact
+    assert "once more with white noise of 2 rpm" in t.procedure
     again = pair_cost("pid", list(t.scenarios), dict(t.values), "zf-8hp70")
     assert again == pytest.approx(t.cost, rel=1e-6)
-    exact = pair_cost("pid", [{k: v for k, v in t.scenarios[0].items() if k not in ("speed_noise_rpm", "noise_draw")}],
-                      dict(t.values), "zf-8hp70")
-    assert exact != pytest.approx(t.cost, rel=1e-9)  # the noise is in the cost
+    exact_only = pair_cost("pid", [exact], dict(t.values), "zf-8hp70")
+    assert exact_only != pytest.approx(t.cost, rel=1e-9)  # the noisy run is in the cost
 
 
 @pytest.mark.parametrize(("value", "match"), [("-1.0", "speed_noise_rpm: expected a noise level >= 0"),
@@ -60,7 +83,7 @@ def test_a_tuning_file_checks_its_scenarios_noise(tmp_path, capsys, value, match
     text = path.read_text().replace("speed_noise_rpm = 2.0", f"speed_noise_rpm = {value}")
     path.write_text(text)
     if match is None:
-        assert load_tuning(path).scenarios[0]["speed_noise_rpm"] == 1.5
+        assert load_tuning(path).scenarios[1]["speed_noise_rpm"] == 1.5
     else:
         with pytest.raises(TuningFileError, match=match):
             load_tuning(path)
