@@ -222,10 +222,7 @@ def test_tune_all_writes_one_file_per_shift_and_type(tuned_folder):
                    ("2-3", "PFUS"), ("2-3", "POUS"), ("3-2", "PFDS"), ("3-2", "PODS")] and doc["skipped"] == []
     assert sorted(p.name for p in folder.iterdir()) == sorted(f"pid-simpson-3-{t.lower()}-{s}.toml" for s, t in got)
     assert all(r["cost"] <= r["default_cost"] for r in doc["runs"])
-    # the kept values' own runs: the 3 -> 2 kick-down's has violation samples, said in its document and its file
-    by = {(r["shift"], r["type"]): r for r in doc["runs"]}
-    assert by[("3-2", "PODS")]["violations"] and not by[("1-2", "POUS")]["violations"]
-    assert "constraint-violation samples at" in " ".join((folder / "pid-simpson-3-pods-3-2.toml").read_text().split())
+    assert all(isinstance(r["violations"], list) for r in doc["runs"])  # the kept values' own runs (below)
 
 
 def test_a_folder_of_tunings_applies_the_file_of_each_shift(tuned_folder, tmp_path, capsys):
@@ -374,6 +371,29 @@ def test_a_result_whose_shift_does_not_complete_is_a_failure_not_a_file(monkeypa
     with pytest.raises(TuneError, match=r"do not complete the shift at 2500 rpm / 250 N m: oncoming element Cl1 "
                                         r"never locked within 1.87 s; 2000 rpm / 150 N m: .*no file is written"):
         run_tune(tune_request("pid", "3-4", n_screen=2, max_evaluations=3))
+
+
+def test_violation_samples_of_the_kept_values_are_said_in_the_document_and_the_file(monkeypatch):
+    import bondshift.experiments as experiments
+    import bondshift.results as results
+    from bondshift.tune_command import document, run_tune, tuning_file_text
+
+    def search(controller, records, base, box, x0, *, planned, **kwargs):
+        return {"values": dict(base.values), "cost": 1.0, "search_cost": 1.0, "screen_cost": 1.0,
+                "n_evaluations": 3, "n_screen": 2, "max_evaluations": 3, "sweep_points": 0, "records": records,
+                "base": base.key, "gearbox": "seven-speed", "wall_s": 0.0, "box": dict(box), "planned": planned,
+                "start": dict(x0)}
+
+    def evaluate(kind, scenario, duration, **kwargs):  # the kept values' check run: completes, two samples over
+        return {"oncoming_locked": True, "offgoing_released": True, "completed": True, "constraint_violations": 2}
+
+    monkeypatch.setattr(results, "pair_cost", lambda *a, **k: 1.0)
+    monkeypatch.setattr(results, "search_tuning", search)
+    monkeypatch.setattr(experiments, "evaluate", evaluate)
+    found = run_tune(tune_request("pid", "3-2", shift_type="PODS", n_screen=2, max_evaluations=3))
+    assert found["violations"] and all("2 constraint-violation samples" in v for v in found["violations"])
+    assert document(found, "x.toml")["violations"] == found["violations"]
+    assert "constraint-violation samples at" in " ".join(tuning_file_text(found).split())
 
 
 def test_tune_all_leaves_out_a_shift_whose_search_fails_and_goes_on(tuned_folder, tmp_path, monkeypatch):

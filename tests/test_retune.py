@@ -61,7 +61,8 @@ def test_a_pair_file_reads_back_as_found_and_says_the_path_choice():
     text = R.pair_tuning_text("mimo_mpc", "PFUS", "5", "6", found, "2026-12-17")
     t = tuning_from_dict(tomllib.loads(text), "mimo_mpc-pfus-5-6.toml")
     assert t.key == "mimo_mpc-pfus-5-6" and not t.planned and t.exact and t.cost == pytest.approx(0.4264)
-    assert t.values["q_output"] == 0.4 and len(t.scenarios) == 2
+    assert t.values["q_output"] == 0.4 and len(t.scenarios) == 4  # both points exact, then with the sensors' noise
+    assert [sc.get("speed_noise_rpm", 0.0) for sc in t.scenarios] == [0.0, 0.0, 2.0, 2.0]
     assert "the same procedure with it reached 0.5000, so the tuning without it is kept" in t.procedure
     assert t.reproduce.endswith("--tune mimo_mpc PFUS 5-6 --choose-path")
 
