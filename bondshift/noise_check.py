@@ -1,7 +1,7 @@
 """Experiment 6b: the shipped default tunings under speed-sensor noise.
 
 Every shipped tuning was found on a plant whose speeds the controller reads exactly.  A TCU's
-speed sensors are not exact (about 2 rpm, 1 sigma: :data:`bondshift.adapt.REAL_SENSOR_NOISE_RPM`).
+speed sensors are not exact (about 2 rpm, 1 sigma: :data:`bondshift.scenarios.REAL_SENSOR_NOISE_RPM`).
 This check runs each case of experiment 6 (every single-swap shift between neighbouring gears of the
 seven-speed in its types, the 8HP's upshifts POUS and downshifts PFDS, both operating points of the
 type, :data:`bondshift.results.POINTS`) with each controller's default tuning (what ``bondshift
