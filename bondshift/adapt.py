@@ -47,6 +47,7 @@ from .scenarios import (
     output_speed_signal,
     run_shift,
 )
+from .text_table import text_table
 
 __all__ = [
     "EXPERIMENT_VARIATIONS",
@@ -322,7 +323,7 @@ def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration:
     nominal_view = tcu_view(plant)
     key = cell_key(plant.from_gear, plant.to_gear, told, plant.engine_speed_rpm,  # the TCU's own signal
                    shift_type=nominal_view.shift_type.value)
-    elements = shift_elements(plan_for(nominal_view))
+    elements = shift_elements(nominal_view)
     start = state.start(key, elements)
     cell = start.cell
     full = _full_load(nominal_view)
@@ -368,10 +369,13 @@ def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration:
     return m, ctl.observation(), key
 
 
-def shift_elements(plan) -> ShiftElements:
-    """The clutches of a planned shift, as the adaptation records them (the acting one: the speed phase's)."""
-    return ShiftElements(plan.oncoming, plan.offgoing, manipulated_clutch(plan.shift_type, plan.oncoming,
-                                                                          plan.offgoing))
+def shift_elements(scenario: ShiftScenario) -> ShiftElements:
+    """The clutches of ``scenario``'s shift from its gearbox's shift table, as the adaptation records them (the
+    acting one: the speed phase's, :func:`~shift_control.phases.manipulated_clutch` of its type)."""
+    from gearbox_models.shift_table import shift_elements_of_shift
+
+    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
+    return ShiftElements(on, off, manipulated_clutch(scenario.shift_type, on, off))
 
 
 def _full_load(scenario: ShiftScenario) -> float:
@@ -636,12 +640,7 @@ def summary(rows: Sequence[Mapping], *, markdown: bool = False, after: int = 5) 
         body.append([case, kind, "on" if adapt else "off", f"{j[0]:.2f}", f"{j[k]:.2f}", f"{min(j[:k + 1]):.2f}",
                      "-" if math.isnan(vs_pid) else f"{vs_pid:.2f}", f"{e[k]:.2f}", f"{max(e):.2f}", str(viol),
                      str(tout), "yes" if done else "no", "met" if ok else "missed"])
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
-                          *("| " + " | ".join(b) + " |" for b in body)])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    return "\n".join(["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)),
-                      *("  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+    return text_table(head, body, markdown=markdown, align="right")
 
 
 def learning_figure(rows: Sequence[Mapping], path, cases: Sequence[str] | None = None):

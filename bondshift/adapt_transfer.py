@@ -33,6 +33,7 @@ from .adapt import (
     shift_scenario,
     tcu_shift,
 )
+from .text_table import text_table
 
 __all__ = ["DRIVE_MODES", "TRANSFER_CASES", "TRANSFER_VARIATIONS", "TransferCase", "drive_experiment",
            "drive_shifts", "drive_summary", "run_drive_rounds", "run_transfer", "transfer_experiment",
@@ -134,12 +135,7 @@ def transfer_summary(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
         body.append([r["case"], r["variation"], r["controller"], f"{nom['peak_jerk_mps3']:.2f}", f"{j[0]:.2f}",
                      f"{j[1]:.2f}", f"{j[2]:.2f}", f"{e[0]:.2f}", f"{e[1]:.2f}", str(prior["constraint_violations"]),
                      "met" if ok else "missed", _sources(prior)])
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
-                          *("| " + " | ".join(b) + " |" for b in body)])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    return "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
-                      *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+    return text_table(head, body, markdown=markdown, align="left")
 
 
 # ============================================================================== a car's first drives
@@ -244,9 +240,4 @@ def drive_summary(results: Sequence[Mapping], *, markdown: bool = False) -> str:
         line += [str(sum(r["constraint_violations"] for r in res["shifts"])),
                  "yes" if all(r["completed"] for r in res["shifts"]) else "no"]
         body.append(line)
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
-                          *("| " + " | ".join(b) + " |" for b in body)])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    return "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
-                      *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+    return text_table(head, body, markdown=markdown, align="left")

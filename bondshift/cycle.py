@@ -78,6 +78,7 @@ from .scenarios import (
     steady_state,
     tidy_signals,
 )
+from .text_table import text_table
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -1247,12 +1248,7 @@ def format_shift_table(rows: Sequence[Mapping], *, markdown: bool = False) -> st
              _num(r["clutch_energy_J"], 0), _num(r.get("output_torque_dip_Nm", math.nan), 0),
              _num(r["output_torque_dip_pct"], 1) if r["engine_torque"] > 0 else "-", "yes" if r["completed"] else "no",
              str(r["timeouts"])] for r in rows]
-    if markdown:
-        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-        return "\n".join(lines + ["| " + " | ".join(b) + " |" for b in body])
-    widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)]
-    lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
-    return "\n".join(lines + ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body])
+    return text_table(head, body, markdown=markdown, align="right")
 
 
 def _num(x, digits: int = 2) -> str:

@@ -21,6 +21,8 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
+from .text_table import text_table
+
 __all__ = ["FIRST_DRAW", "noise_cases", "noise_check", "noise_summary"]
 
 FIRST_DRAW = 100
@@ -67,8 +69,8 @@ def noise_check(gearboxes: Sequence[str] = ("", "zf-8hp70"), controllers: Sequen
     Returns one row per case: ``gearbox``, ``shift``, ``type``, ``point``, and per controller ``<id>_exact`` and
     ``<id>_noisy`` (the worst draw) [m/s^3].
     """
-    from .adapt import REAL_SENSOR_NOISE_RPM
     from .results import scenario_of
+    from .scenarios import REAL_SENSOR_NOISE_RPM
 
     noise = REAL_SENSOR_NOISE_RPM if noise is None else float(noise)
     if not (math.isfinite(noise) and noise > 0) or isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
@@ -116,14 +118,8 @@ def noise_summary(rows: Sequence[Mapping], controllers: Sequence[str] = ("mimo_m
         tail.append(f"{gb} {kind}: {first} below {base} in {sum(r[f'{first}_exact'] < r[f'{base}_exact'] for r in rs)}"
                     f" / {len(rs)} exact, {sum(r[f'{first}_noisy'] < r[f'{base}_noisy'] for r in rs)} / {len(rs)} "
                     f"noisy; its noisy/exact median {ratios[len(ratios) // 2]:.2f}, worst {ratios[-1]:.2f}")
-    if markdown:
-        table = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
-                 *("| " + " | ".join(b) + " |" for b in body)]
-        return "\n".join([*table, "", *(f"* {t}" for t in tail)])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    table = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
-             *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)]
-    return "\n".join([*table, "", *tail])
+    table = text_table(head, body, markdown=markdown, align="left")
+    return "\n".join([table, "", *((f"* {t}" for t in tail) if markdown else tail)])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -40,6 +40,7 @@ from shift_control.strategy import all_single_step_shifts
 
 from .files import write_text_atomic
 from .scenarios import REAL_SENSOR_NOISE_RPM, ShiftScenario
+from .text_table import text_table
 
 __all__ = [
     "BASE_TUNINGS",
@@ -915,12 +916,7 @@ def type_summary(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
                      str(sum(r["jerk_ratio"] <= JERK_TARGET for r in rs)),
                      str(sum(r["heat_ratio"] <= HEAT_TARGET for r in rs)), span("jerk_ratio"), span("heat_ratio"),
                      span("duration_ratio"), span("response_ratio")])
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
-                          *("| " + " | ".join(b) + " |" for b in body)])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    return "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
-                      *("  ".join(c.ljust(w) for c, w in zip(b, widths, strict=True)) for b in body)])
+    return text_table(head, body, markdown=markdown, align="left")
 
 
 def _cell(m: Mapping) -> str:
@@ -957,13 +953,7 @@ def format_rows(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
         tgt = r["mimo_mpc"].get("target_s", math.nan) if "mimo_mpc" in r else math.nan
         lines.append([r["shift"], r["type"], r["point"], *(_cell(r[c]) for c in CONTROLLERS), f"{tgt:.2f}", *ratio,
                       "yes" if r["met"] else f"no: {r['why']}", ", ".join(r["ramp_better_than"]) or "-"])
-    if markdown:
-        out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-        out += ["| " + " | ".join(x) + " |" for x in lines]
-        return "\n".join(out)
-    widths = [max(len(h), *(len(x[i]) for x in lines)) if lines else len(h) for i, h in enumerate(head)]
-    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), *(fmt.format(*x) for x in lines)])
+    return text_table(head, lines, markdown=markdown, align="left")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

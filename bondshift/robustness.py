@@ -37,6 +37,7 @@ from simulator import Command, Measurement
 
 from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, make_controller, plan_for
 from .scenarios import GEARBOX_PREFIX, ShiftScenario, final_locked, run_shift
+from .text_table import text_table
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -244,12 +245,7 @@ def format_rows(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
                      _num(r["clutch_energy_J"], 0), _num(r["output_torque_dip_pct"], 1),
                      _num(r["speed_tracking_rms_rads"]), str(r["constraint_violations"]), str(r["phase_timeouts"]),
                      "yes" if r["completed"] else "no", *(_num(ratios.get(k, math.nan)) for k in RATIO_KEYS)])
-    if markdown:
-        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-        return "\n".join(lines + ["| " + " | ".join(b) + " |" for b in body])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
-    return "\n".join(lines + ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body])
+    return text_table(head, body, markdown=markdown, align="right")
 
 
 def _num(x, digits: int = 2) -> str:

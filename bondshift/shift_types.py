@@ -52,6 +52,7 @@ from .scenarios import (
     ramp_for_plan,
     run_shift,
 )
+from .text_table import text_table
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -245,12 +246,7 @@ def format_rows(rows: Sequence[Mapping], *, markdown: bool = False) -> str:
                      _num(r["peak_jerk_mps3"]), _num(r["rms_jerk_mps3"]), _num(r["clutch_energy_J"], 0),
                      _num(r["output_torque_dip_pct"], 1), "yes" if r["completed"] else "no", str(r["timeouts"]),
                      str(r["mode_switches"])])
-    if markdown:
-        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-        return "\n".join(lines + ["| " + " | ".join(b) + " |" for b in body])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
-    return "\n".join(lines + ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body])
+    return text_table(head, body, markdown=markdown, align="right")
 
 
 def _num(x: float, digits: int = 2) -> str:

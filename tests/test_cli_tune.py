@@ -350,46 +350,41 @@ def test_all_requests_refuses_a_request_every_shift_shares_before_any_shift():
         all_requests("ramp", gearbox=str(SIMPSON), n_screen=0)
 
 
-def test_a_result_whose_shift_does_not_complete_is_a_failure_not_a_file(monkeypatch):
+def _fake_search(monkeypatch, default_cost: float, found_cost: float, check_run: dict) -> None:
+    """``run_tune`` without simulations: the default costs ``default_cost``, the search returns the base's values at
+    ``found_cost``, and every check run of the kept values gives the metrics ``check_run``."""
     import bondshift.experiments as experiments
     import bondshift.results as results
-    from bondshift.tune_command import run_tune
 
     def search(controller, records, base, box, x0, *, planned, **kwargs):
-        return {"values": dict(base.values), "cost": 11.0, "search_cost": 11.0, "screen_cost": 11.0,
-                "n_evaluations": 3, "n_screen": 2, "max_evaluations": 3, "sweep_points": 0, "records": records,
-                "base": base.key, "gearbox": "seven-speed", "wall_s": 0.0, "box": dict(box), "planned": planned,
-                "start": dict(x0)}
+        return {"values": dict(base.values), "cost": found_cost, "search_cost": found_cost,
+                "screen_cost": found_cost, "n_evaluations": 3, "n_screen": 2, "max_evaluations": 3, "sweep_points": 0,
+                "records": records, "base": base.key, "gearbox": "seven-speed", "wall_s": 0.0, "box": dict(box),
+                "planned": planned, "start": dict(x0)}
 
-    def evaluate(kind, scenario, duration, **kwargs):  # the kept values' check run: the shift never locks
-        return {"oncoming_locked": False, "offgoing_released": True, "completed": False, "constraint_violations": 0,
-                "failure_reason": "oncoming element Cl1 never locked within 1.87 s"}
-
-    monkeypatch.setattr(results, "pair_cost", lambda *a, **k: 12.0)
+    monkeypatch.setattr(results, "pair_cost", lambda *a, **k: default_cost)
     monkeypatch.setattr(results, "search_tuning", search)
-    monkeypatch.setattr(experiments, "evaluate", evaluate)
+    monkeypatch.setattr(experiments, "evaluate", lambda kind, scenario, duration, **kwargs: dict(check_run))
+
+
+def test_a_result_whose_shift_does_not_complete_is_a_failure_not_a_file(monkeypatch):
+    from bondshift.tune_command import run_tune
+
+    # the kept values' check run: the shift never locks
+    _fake_search(monkeypatch, 12.0, 11.0, {"oncoming_locked": False, "offgoing_released": True, "completed": False,
+                                           "constraint_violations": 0,
+                                           "failure_reason": "oncoming element Cl1 never locked within 1.87 s"})
     with pytest.raises(TuneError, match=r"do not complete the shift at 2500 rpm / 250 N m: oncoming element Cl1 "
                                         r"never locked within 1.87 s; 2000 rpm / 150 N m: .*no file is written"):
         run_tune(tune_request("pid", "3-4", n_screen=2, max_evaluations=3))
 
 
 def test_violation_samples_of_the_kept_values_are_said_in_the_document_and_the_file(monkeypatch):
-    import bondshift.experiments as experiments
-    import bondshift.results as results
     from bondshift.tune_command import document, run_tune, tuning_file_text
 
-    def search(controller, records, base, box, x0, *, planned, **kwargs):
-        return {"values": dict(base.values), "cost": 1.0, "search_cost": 1.0, "screen_cost": 1.0,
-                "n_evaluations": 3, "n_screen": 2, "max_evaluations": 3, "sweep_points": 0, "records": records,
-                "base": base.key, "gearbox": "seven-speed", "wall_s": 0.0, "box": dict(box), "planned": planned,
-                "start": dict(x0)}
-
-    def evaluate(kind, scenario, duration, **kwargs):  # the kept values' check run: completes, two samples over
-        return {"oncoming_locked": True, "offgoing_released": True, "completed": True, "constraint_violations": 2}
-
-    monkeypatch.setattr(results, "pair_cost", lambda *a, **k: 1.0)
-    monkeypatch.setattr(results, "search_tuning", search)
-    monkeypatch.setattr(experiments, "evaluate", evaluate)
+    # the kept values' check run: completes, two samples over
+    _fake_search(monkeypatch, 1.0, 1.0, {"oncoming_locked": True, "offgoing_released": True, "completed": True,
+                                         "constraint_violations": 2})
     found = run_tune(tune_request("pid", "3-2", shift_type="PODS", n_screen=2, max_evaluations=3))
     assert found["violations"] and all("2 constraint-violation samples" in v for v in found["violations"])
     assert document(found, "x.toml")["violations"] == found["violations"]
