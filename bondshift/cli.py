@@ -485,6 +485,8 @@ def tune(
     noise: Annotated[float, typer.Option("--noise", help="Speed-sensor noise [rpm, 1 sigma]: each point runs on "
                                          "exact speeds and once more with it, as the shipped tunings are found (0: "
                                          "exact speeds only).")] = TUNE_NOISE_RPM,
+    noise_draws: Annotated[int, typer.Option("--noise-draws", help="Noisy runs per point, each a draw of its own; "
+                                             "their mean weighs as much as the exact run's (1-8).")] = 1,
     skips: Annotated[bool, typer.Option("--skips", help="With --all: also every shift that skips gears and one "
                                         "element swap makes (e.g. 7-5), up and down.")] = False,
     workers: Annotated[int, typer.Option("--workers", help="With --all: Dask worker processes of a LocalCluster "
@@ -515,7 +517,7 @@ def tune(
         if given:
             _usage_error(f"--all tunes every shift at its type's points; leave out {' and '.join(given)}")
         typer.echo(run_tune_all(controller, gearbox, write or ".", screen, evaluations, as_json, workers=workers,
-                                scheduler=scheduler, skips=skips, noise_rpm=noise))
+                                scheduler=scheduler, skips=skips, noise_rpm=noise, noise_draws=noise_draws))
         return
     if skips:
         _usage_error("--skips adds the shifts that skip gears to --all; one shift is named by --shift")
@@ -535,7 +537,7 @@ def tune(
     )
 
     req = tune_request(controller, shift, shift_type=shift_type, gearbox=gearbox, points=point or (),
-                       n_screen=screen, max_evaluations=evaluations, noise_rpm=noise)
+                       n_screen=screen, max_evaluations=evaluations, noise_rpm=noise, noise_draws=noise_draws)
     with evaluation_progress(evaluations_of(req), enabled=False if as_json else None) as progress:
         found = run_tune(req, progress)
     path = str(write_text_atomic(write or default_path(req), tuning_file_text(found)))

@@ -54,6 +54,7 @@ __all__ = [
     "HEAT_TARGET",
     "JERK_TARGET",
     "LANDING_BOX",
+    "MAX_NOISE_DRAWS",
     "PAIR_TUNINGS",
     "POINTS",
     "SEARCH_BOXES",
@@ -265,17 +266,58 @@ tuned on noisy runs alone the 8HP's 1 -> 2 MIMO MPC had a violation sample on ex
 speeds only (``--noise 0``)."""
 
 
-def with_noise(records: list[dict], noise_rpm: float) -> list[dict]:
-    """``records`` and, when ``noise_rpm`` > 0, each once more with ``speed_noise_rpm`` and its own ``noise_draw``
-    (its index)."""
+MAX_NOISE_DRAWS = 8
+"""The most noisy draws per operating point a tuning search runs (:func:`with_noise`): its draws stay below the first
+one experiment 6b checks with (:data:`bondshift.noise_check.FIRST_DRAW`, 100), so no tuning is judged on a draw it
+was searched on."""
+
+
+def with_noise(records: list[dict], noise_rpm: float, draws: int = 1) -> list[dict]:
+    """``records`` and, when ``noise_rpm`` > 0, each ``draws`` times more with ``speed_noise_rpm`` and a
+    ``noise_draw`` of its own (draw ``k`` of record ``i``: ``k * len(records) + i``; one draw: the record's index).
+
+    :func:`pair_cost` weighs the exact runs and the noisy ones half and half, so more draws average the noise's
+    effect instead of weighing it more (a search on one draw per point learns that draw: session 12's seven-speed
+    3 -> 2 and 4 -> 3 PFDS).
+
+    Raises
+    ------
+    ValueError
+        ``draws`` not an integer in 1 .. :data:`MAX_NOISE_DRAWS`.
+    """
+    if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= MAX_NOISE_DRAWS:
+        raise ValueError(f"noise draws must be an integer in 1-{MAX_NOISE_DRAWS} (noisy runs per operating point), "
+                         f"found {draws!r}")
     if noise_rpm <= 0:
         return records
-    return records + [{**r, "speed_noise_rpm": float(noise_rpm), "noise_draw": i} for i, r in enumerate(records)]
+    n = len(records)
+    return records + [{**r, "speed_noise_rpm": float(noise_rpm), "noise_draw": k * n + i}
+                      for k in range(draws) for i, r in enumerate(records)]
 
 
-def type_records(shift_type: ShiftType | str, noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
+def noise_draws_of(records: Sequence[Mapping]) -> int:
+    """How many noisy draws per exact run a search's scenarios hold (:func:`with_noise`; 0 without noise)."""
+    exact = sum(1 for r in records if not float(r.get("speed_noise_rpm", 0.0)) > 0)
+    return (len(records) - exact) // exact if exact else 0
+
+
+def record_weights(records: Sequence[Mapping]) -> list[float]:
+    """The weight of each scenario in :func:`pair_cost`: the exact runs share one half and the noisy runs the other
+    (each group equally), or all share the whole when the scenarios are of one kind.
+
+    With one noisy draw per point both groups are the same size and this is the plain mean (every stored cost of
+    session 12 and before reads the same).
+    """
+    noisy = [float(r.get("speed_noise_rpm", 0.0)) > 0 for r in records]
+    groups = [sum(noisy), len(records) - sum(noisy)]
+    kinds = sum(1 for g in groups if g)
+    return [1.0 / (kinds * (groups[0] if z else groups[1])) for z in noisy]
+
+
+def type_records(shift_type: ShiftType | str, noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1
+                 ) -> list[dict]:
     """The tuning scenarios of a type's tuning: its :data:`TUNING_SCENARIOS` at its first point (:data:`POINTS`), with
-    the sensors' noise (:func:`with_noise`)."""
+    ``noise_draws`` draws of the sensors' noise (:func:`with_noise`)."""
     t = ShiftType(shift_type)
     point = POINTS[t][0]
     out = []
@@ -283,7 +325,7 @@ def type_records(shift_type: ShiftType | str, noise_rpm: float = TUNING_NOISE_RP
         sc = scenario_of(a, b, point)
         out.append({"from_gear": a, "to_gear": b, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return with_noise(out, noise_rpm)
+    return with_noise(out, noise_rpm, noise_draws)
 
 
 # ============================================================================== tuning
@@ -310,21 +352,21 @@ def pair_box(controller: str, shift_type: ShiftType | str) -> dict[str, tuple[fl
 
 
 def pair_records(from_gear: str, to_gear: str, shift_type: ShiftType | str, gearbox: str = "",
-                 noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
+                 noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> list[dict]:
     """The tuning scenarios of one gear pair of ``gearbox``: the shift at both operating points of its type
-    (:data:`POINTS`), with the sensors' noise (:func:`with_noise`)."""
+    (:data:`POINTS`), with ``noise_draws`` draws of the sensors' noise (:func:`with_noise`)."""
     out = []
     for point in POINTS[ShiftType(shift_type)]:
         sc = scenario_of(from_gear, to_gear, point, gearbox)
         out.append({"from_gear": from_gear, "to_gear": to_gear, "engine_speed_rpm": point.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return with_noise(out, noise_rpm)
+    return with_noise(out, noise_rpm, noise_draws)
 
 
 def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, Any], gearbox: str = "",
               planned: bool = True) -> float:
     """Mean :func:`bondshift.experiments.tuning_cost` (0.4 s asked) of ``values`` (all settings) over ``records``
-    (shifts of ``gearbox``).
+    (shifts of ``gearbox``), weighted by :func:`record_weights` (exact and noisy runs half and half).
 
     ``planned`` False runs ``mimo_mpc`` without its planned path (``trajectory=False``,
     :func:`shift_control.registry.build`), as a tuning file's ``planned = false`` does; the settings
@@ -337,7 +379,9 @@ def pair_cost(controller: str, records: Sequence[Mapping], values: Mapping[str, 
     obj = objects(controller, values)
     if controller == "mimo_mpc" and not planned:
         obj["trajectory"] = False
-    return sum(tuning_cost(controller, tuning_scenario(r, gearbox), (TARGET,), **obj) for r in records) / len(records)
+    weights = record_weights(records)
+    return sum(w * tuning_cost(controller, tuning_scenario(r, gearbox), (TARGET,), **obj)
+               for w, r in zip(weights, records, strict=True))
 
 
 def gearbox_tag(gearbox: str = "") -> str:
@@ -415,7 +459,7 @@ def search_start(controller: str, box: Mapping[str, tuple[float, float]], base) 
 
 def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = True, n_screen: int = 16,
               max_evaluations: int = 80, progress=None, sweep_points: int = 0,
-              noise_rpm: float = TUNING_NOISE_RPM) -> dict:
+              noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> dict:
     """Tune ``controller`` (``pid``, ``mpc`` or ``mimo_mpc``) for a PFDS, PODS or PFUS: its type tuning's procedure.
 
     :func:`shift_control.tuning.log_search` over :func:`type_box` from the POUS default's values (``pid.toml``,
@@ -423,30 +467,32 @@ def tune_type(controller: str, shift_type: ShiftType | str, *, planned: bool = T
     at the MIMO MPC's trajectory exponent), ``n_screen`` screening points (seed 0), ``max_evaluations`` in all
     (then an axis sweep of ``sweep_points`` levels per value, :func:`shift_control.tuning.log_search`'s step 4), on
     :func:`pair_cost` (0.4 s asked, the feasible profile's duration the target, the project's scales) over the
-    type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`, with ``noise_rpm`` of speed-sensor
-    noise).  ``planned``: as in :func:`pair_cost`.  Returns what :func:`tune_pair` does.
+    type's :data:`TUNING_SCENARIOS` at its first point (:func:`type_records`, with ``noise_draws`` draws of
+    ``noise_rpm`` of speed-sensor noise).  ``planned``: as in :func:`pair_cost`.  Returns what :func:`tune_pair` does.
     """
     from shift_control.tunings import tuning
 
     t = ShiftType(shift_type)
     base = tuning(controller, "default")
     box = type_box(controller, t)
-    return search_tuning(controller, type_records(t, noise_rpm), base, box, search_start(controller, box, base),
-                         gearbox="",
+    return search_tuning(controller, type_records(t, noise_rpm, noise_draws), base, box,
+                         search_start(controller, box, base), gearbox="",
                          planned=planned, n_screen=n_screen, max_evaluations=max_evaluations, progress=progress,
                          sweep_points=sweep_points)
 
 
 def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, *, n_screen: int = 16,
               max_evaluations: int = 80, progress=None, gearbox: str = "", planned: bool = True,
-              sweep_points: int = 0, from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> dict:
+              sweep_points: int = 0, from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM,
+              noise_draws: int = 1) -> dict:
     """Tune ``controller`` (``pid`` or ``mimo_mpc``) on one gear pair: the procedure of :func:`tune_type`.
 
     :func:`shift_control.tuning.log_search` over :func:`pair_box` from the values of the type's
     base tuning (:data:`BASE_TUNINGS`, which also gives every setting not searched), ``n_screen``
     screening points (seed 0), ``max_evaluations`` in all (then the axis sweep of ``sweep_points`` levels per value,
     none by default), on :func:`pair_cost` over the pair at
-    both operating points of its type (:func:`pair_records`, with ``noise_rpm`` of speed-sensor noise) of
+    both operating points of its type (:func:`pair_records`, with ``noise_draws`` draws of ``noise_rpm`` of
+    speed-sensor noise) of
     ``gearbox`` (empty: the seven-speed; the base
     tuning is the seven-speed's type tuning there too).  The PID and the MIMO MPC of a pair are tuned by this one
     procedure on the same scenarios and cost.  ``planned``: as in :func:`pair_cost`.  ``from_stored``: start from
@@ -471,7 +517,7 @@ def tune_pair(controller: str, shift_type: ShiftType | str, from_gear: str, to_g
     start = all_tunings().get(key) if from_stored else base
     if start is None:
         raise KeyError(f"no stored tuning {key} to start from; tune the pair without from_stored first")
-    found = search_tuning(controller, pair_records(from_gear, to_gear, t, gearbox, noise_rpm), base, box,
+    found = search_tuning(controller, pair_records(from_gear, to_gear, t, gearbox, noise_rpm, noise_draws), base, box,
                           search_start(controller, box, start), gearbox=gearbox, planned=planned, n_screen=n_screen,
                           max_evaluations=max_evaluations, progress=progress, sweep_points=sweep_points)
     return {**found, "start_name": start.key}
@@ -590,6 +636,9 @@ def _reproduce_options(found: Mapping, gearbox: str = "seven-speed") -> str:
     noise = records_noise(found.get("records", ()))
     if noise != TUNING_NOISE_RPM:
         out += f" --noise {noise:g}"
+    draws = noise_draws_of(found.get("records", ()))
+    if draws > 1:
+        out += f" --noise-draws {draws}"
     return out
 
 
@@ -600,9 +649,15 @@ def records_noise(records: Sequence[Mapping]) -> float:
 
 def noise_text(records: Sequence[Mapping]) -> str:
     """The plant clause on the sensors' noise of a tuning record ("" without noise)."""
-    noise = records_noise(records)
-    return (f"; each point on exact speeds and once more with white noise of {noise:g} rpm (1 sigma) on every speed "
-            "the controller reads, a draw of its own (bondshift.results.TUNING_NOISE_RPM)") if noise > 0 else ""
+    noise, draws = records_noise(records), noise_draws_of(records)
+    if not noise > 0:
+        return ""
+    if draws == 1:
+        return (f"; each point on exact speeds and once more with white noise of {noise:g} rpm (1 sigma) on every "
+                "speed the controller reads, a draw of its own (bondshift.results.TUNING_NOISE_RPM)")
+    return (f"; each point on exact speeds and {draws} times more with white noise of {noise:g} rpm (1 sigma) on "
+            "every speed the controller reads, a draw of its own each (bondshift.results.TUNING_NOISE_RPM), the "
+            "exact and the noisy runs weighing half each (bondshift.results.record_weights)")
 
 
 def pair_tuning_text(controller: str, shift_type: ShiftType | str, from_gear: str, to_gear: str, found: Mapping,
@@ -999,6 +1054,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "axis sweep after Nelder-Mead (0: none; shift_control.tuning.log_search step 4)")
     ap.add_argument("--noise", type=float, default=TUNING_NOISE_RPM, help="with --tune or --retune: speed-sensor "
                     f"noise of the cost's shifts [rpm, 1 sigma] ({TUNING_NOISE_RPM:g}; 0: exact speeds)")
+    ap.add_argument("--noise-draws", type=int, default=1, help="with --tune or --retune: noisy runs per operating "
+                    f"point (1-{MAX_NOISE_DRAWS}; their mean weighs as much as the exact run's)")
     path = ap.add_mutually_exclusive_group()
     path.add_argument("--without-path", action="store_true", help="with --tune mimo_mpc: without its planned path")
     path.add_argument("--choose-path", action="store_true", help="with --tune mimo_mpc: search with and without the "
@@ -1013,7 +1070,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.tune or args.retune:
         try:
             jobs = (retune_jobs(args.retune, args.controllers.split(","), args.gearbox, args.sweep_points,
-                                args.from_stored, args.noise) if args.retune else [_tune_job(args)])
+                                args.from_stored, args.noise, args.noise_draws) if args.retune else [_tune_job(args)])
         except (KeyError, ValueError) as exc:
             ap.error(" ".join(str(exc.args[0] if exc.args else exc).split()))  # a KeyError's own text, unquoted
         for job in jobs:
@@ -1130,28 +1187,30 @@ def _tune_job(args) -> dict:
         pair_records(*pair, kind, args.gearbox)
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise ValueError(f"--noise must be a speed-sensor noise >= 0 rpm, found {args.noise!r}")
+    with_noise([], args.noise, args.noise_draws)  # a draw count out of range, before any search
     return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
             "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
             "n_screen": args.n_screen, "max_evaluations": args.max_evaluations, "sweep_points": args.sweep_points,
-            "from_stored": args.from_stored, "noise_rpm": args.noise}
+            "from_stored": args.from_stored, "noise_rpm": args.noise, "noise_draws": args.noise_draws}
 
 
 def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str = "", sweep_points: int = 0,
-                from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> list[dict]:
+                from_stored: bool = False, noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> list[dict]:
     """The searches that renew every stored tuning of ``types`` and ``controllers``: each type's, then its pairs'.
 
     A job is ``controller``, ``type``, ``pair`` (None for the type's tuning), ``gearbox``, ``path`` (``"with"``,
     ``"without"`` or ``"choose"``: the MIMO MPC's planned path of a PFUS is chosen by the search,
-    :func:`choosing_path`) and the search's ``n_screen``, ``max_evaluations``, ``sweep_points`` and ``noise_rpm``
-    (the sensors' noise in its scenarios).  Type tunings
+    :func:`choosing_path`) and the search's ``n_screen``, ``max_evaluations``, ``sweep_points``, ``noise_rpm``
+    and ``noise_draws`` (the sensors' noise in its scenarios, :func:`with_noise`).  Type tunings
     exist for PFDS, PODS and PFUS of the seven-speed (``pid``, ``mpc``, ``mimo_mpc``); pair tunings of ``pid`` and
     ``mimo_mpc`` for the pairs of :data:`PAIR_TUNINGS` (:data:`GEARBOX_PAIR_TUNINGS` with ``gearbox``).
 
     Raises
     ------
     ValueError
-        For an unknown type or an id without tunings of that kind.
+        For an unknown type, an id without tunings of that kind or a draw count out of range.
     """
+    with_noise([], noise_rpm, noise_draws)
     jobs = []
     for name in types:
         t = _shift_type(name)
@@ -1160,7 +1219,8 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
                 raise ValueError(f"no tunings of {cid!r} to renew; ids: {', '.join(SEARCH_BOXES)}")
             path = "choose" if cid == "mimo_mpc" and t is ShiftType.PFUS else "with"
             job = {"controller": cid, "type": t, "gearbox": gearbox, "path": path, "n_screen": 16,
-                   "max_evaluations": 80, "sweep_points": sweep_points, "noise_rpm": noise_rpm}
+                   "max_evaluations": 80, "sweep_points": sweep_points, "noise_rpm": noise_rpm,
+                   "noise_draws": noise_draws}
             if not gearbox and t in TUNING_SCENARIOS:
                 jobs.append({**job, "pair": None})
             if cid == "mpc":
@@ -1204,7 +1264,8 @@ def _run_tune_job(job: Mapping, write: str | None) -> dict:
 
     cid, t, pair, gb = job["controller"], job["type"], job["pair"], job["gearbox"]
     kw = {"n_screen": job["n_screen"], "max_evaluations": job["max_evaluations"],
-          "sweep_points": job.get("sweep_points", 0), "noise_rpm": job.get("noise_rpm", TUNING_NOISE_RPM)}
+          "sweep_points": job.get("sweep_points", 0), "noise_rpm": job.get("noise_rpm", TUNING_NOISE_RPM),
+          "noise_draws": job.get("noise_draws", 1)}
     if pair is None:
         tune, args = tune_type, (cid, t)
     else:

@@ -70,6 +70,9 @@ class TuneRequest:
         White noise on every speed the controller reads [rpm, 1 sigma]: each point runs on exact speeds and once
         more with it, a draw of its own (default :data:`bondshift.results.TUNING_NOISE_RPM`, a real sensor's, as
         the shipped tunings are found; 0: exact speeds only).
+    noise_draws
+        How many noisy runs per point (each a draw of its own; their mean weighs as much as the exact run's,
+        :func:`bondshift.results.record_weights`).
     """
 
     controller: str
@@ -81,6 +84,7 @@ class TuneRequest:
     n_screen: int = 16
     max_evaluations: int = 80
     noise_rpm: float = TUNING_NOISE_RPM
+    noise_draws: int = 1
 
     @property
     def name(self) -> str:
@@ -120,10 +124,16 @@ def parse_point(text: str) -> Point:
 
 
 def _request_problems(controller: str, n_screen: int, max_evaluations: int,
-                      noise_rpm: float = TUNING_NOISE_RPM) -> list[str]:
+                      noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> list[str]:
     """What is wrong with the parts of a request that every shift shares: the controller, the search budget and the
     sensor noise."""
+    from .results import with_noise
+
     problems = []
+    try:
+        with_noise([], 0.0, noise_draws)
+    except ValueError as exc:
+        problems.append(f"--noise-draws: {exc}")
     if isinstance(noise_rpm, bool) or not isinstance(noise_rpm, (int, float)) or not 0 <= noise_rpm <= 100:
         problems.append(f"--noise must be a speed-sensor noise in [0, 100] rpm (1 sigma; a real sensor's is about "
                         f"2), found {noise_rpm!r}")
@@ -141,7 +151,7 @@ def _request_problems(controller: str, n_screen: int, max_evaluations: int,
 
 def tune_request(controller: str, shift: str, *, shift_type: str | None = None, gearbox: str = "",
                  points: Sequence[str] = (), n_screen: int = 16, max_evaluations: int = 80,
-                 noise_rpm: float = TUNING_NOISE_RPM) -> TuneRequest:
+                 noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> TuneRequest:
     """Check a tuning request before any simulation; every problem found is reported at once.
 
     Without ``points`` the type's two operating points of experiment 6 (:data:`bondshift.results.POINTS`) are
@@ -159,7 +169,7 @@ def tune_request(controller: str, shift: str, *, shift_type: str | None = None, 
     """
     from .scenario_file import parse_shift
 
-    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm)
+    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm, noise_draws)
     try:
         a, b = parse_shift(shift)
     except ValueError as exc:
@@ -195,7 +205,8 @@ def tune_request(controller: str, shift: str, *, shift_type: str | None = None, 
         raise TuneError(f"--point: the operating points must give one shift type{want}: {listed}")
     kind = next(iter(types.values()))
     _check_engine_range(a, b, parsed, gearbox)
-    return TuneRequest(controller, a, b, kind, gearbox, tuple(parsed), n_screen, max_evaluations, float(noise_rpm))
+    return TuneRequest(controller, a, b, kind, gearbox, tuple(parsed), n_screen, max_evaluations, float(noise_rpm),
+                       noise_draws)
 
 
 def _check_engine_range(a: str, b: str, points: Sequence[Point], gearbox: str) -> None:
@@ -223,7 +234,7 @@ def _records(req: TuneRequest) -> list[dict]:
         sc = scenario_of(req.from_gear, req.to_gear, p, req.gearbox)
         out.append({"from_gear": req.from_gear, "to_gear": req.to_gear, "engine_speed_rpm": p.engine_speed_rpm,
                     "engine_torque": round(sc.engine_torque, 4), "duration": sc.duration})
-    return with_noise(out, req.noise_rpm)  # each point exact and once more with the sensors' noise
+    return with_noise(out, req.noise_rpm, req.noise_draws)  # each point exact and with the sensors' noise
 
 
 def chooses_path(req: TuneRequest) -> bool:
@@ -330,6 +341,7 @@ def reproduce_command(req: TuneRequest) -> str:
     budget = "" if (req.n_screen, req.max_evaluations) == (16, 80) else (
         f" --screen {req.n_screen} --evaluations {req.max_evaluations}")
     noise = f" --noise {req.noise_rpm:g}" if req.noise_rpm != TUNING_NOISE_RPM else ""
+    noise += f" --noise-draws {req.noise_draws}" if req.noise_draws != 1 else ""
     return (f"bondshift tune -c {req.controller} --shift {req.from_gear}-{req.to_gear} --type {req.shift_type.value}"
             f"{gearbox} {points}{budget}{noise}")
 
@@ -346,17 +358,14 @@ def gearbox_reference(gearbox: str) -> str:
 
 def tuning_file_text(found: dict, date: str | None = None) -> str:
     """The tuning file of a :func:`run_tune` result (the shipped tunings' layout, exact for its shift and type)."""
-    from .results import COST_TEXT, choice_text, search_text, tuning_text
+    from .results import COST_TEXT, choice_text, noise_text, search_text, tuning_text
 
     req: TuneRequest = found["request"]
     points = " and ".join(p.label() for p in req.points)
     procedure = (
         f"plant: the {req.from_gear} -> {req.to_gear} {req.shift_type.value} of the {req.gearbox_name} at {points} "
         "on the full powertrain (Coulomb friction, hydraulic actuators, dt 10 ms, simulated time "
-        "bondshift.shift_types.simulated_duration"
-        + (f"; each point on exact speeds and once more with white noise of {req.noise_rpm:g} rpm (1 sigma) on "
-           "every speed the controller reads, a draw of its own" if req.noise_rpm > 0 else "")
-        + f"); {COST_TEXT}, mean over the points; "
+        f"bondshift.shift_types.simulated_duration{noise_text(found['records'])}); {COST_TEXT}, mean over the points; "
         f"{search_text(found, 'bondshift tune (bondshift.tune_command.run_tune)')}.  The shipped default of this "
         f"shift, {found['default_name']}.toml, costs {found['default_cost']:.4f} on the same points"
         + ("." if found["improved"] else "; the search's best did not improve on it, so its values are kept.")
@@ -407,7 +416,8 @@ ALL_TYPES = {True: (ShiftType.POUS, ShiftType.PFUS), False: (ShiftType.PODS, Shi
 
 
 def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_evaluations: int = 80,
-                 skips: bool = False, noise_rpm: float = TUNING_NOISE_RPM) -> tuple[list[TuneRequest], list[str]]:
+                 skips: bool = False, noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1
+                 ) -> tuple[list[TuneRequest], list[str]]:
     """The requests of ``tune --all``: every shift between neighbouring forward gears, up and down, in both types.
 
     With ``skips`` also every shift that skips gears and is a single swap (:func:`skip_shifts`: the seven-speed's
@@ -427,7 +437,7 @@ def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_
     """
     from gearbox_models.gearboxes import as_gearbox
 
-    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm)
+    problems = _request_problems(controller, n_screen, max_evaluations, noise_rpm, noise_draws)
     if problems:  # the same for every shift: the request itself is wrong
         raise TuneError("; ".join(problems))
     gb = as_gearbox(gearbox or None)
@@ -441,7 +451,7 @@ def all_requests(controller: str, *, gearbox: str = "", n_screen: int = 16, max_
             try:
                 requests.append(tune_request(controller, f"{x}-{y}", shift_type=kind.value, gearbox=gearbox,
                                              n_screen=n_screen, max_evaluations=max_evaluations,
-                                             noise_rpm=noise_rpm))
+                                             noise_rpm=noise_rpm, noise_draws=noise_draws))
             except TuneError as exc:
                 skipped.append(f"{x}-{y} {kind.value}: {exc}")
             except ValueError as exc:  # the gearbox's: not a single swap
@@ -477,10 +487,11 @@ def _tune_task(req: TuneRequest) -> dict:
 
 def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_evaluations: int,
                  as_json: bool, *, workers: int = 1, scheduler: str | None = None, skips: bool = False,
-                 noise_rpm: float = TUNING_NOISE_RPM) -> str:
+                 noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> str:
     """``bondshift tune --all``: every request of :func:`all_requests` run and written into ``folder``.
 
-    ``skips``: the shifts that skip gears too (``--all --skips``); ``noise_rpm``: the sensors' noise in the cost.
+    ``skips``: the shifts that skip gears too (``--all --skips``); ``noise_rpm`` and ``noise_draws``: the sensors'
+    noise in the cost (:class:`TuneRequest`).
 
     With ``workers`` > 1 the requests run on a Dask ``LocalCluster`` of that many single-threaded worker
     processes, with ``scheduler`` (``tcp://HOST:PORT``) on an existing cluster (its workers must see the
@@ -492,7 +503,7 @@ def run_tune_all(controller: str, gearbox: str, folder: str, n_screen: int, max_
     import json
 
     requests, skipped = all_requests(controller, gearbox=gearbox, n_screen=n_screen, max_evaluations=max_evaluations,
-                                     skips=skips, noise_rpm=noise_rpm)
+                                     skips=skips, noise_rpm=noise_rpm, noise_draws=noise_draws)
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise TuneError(f"--write {folder}: with --all it is a folder for one file per shift, found a file")

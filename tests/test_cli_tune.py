@@ -118,6 +118,7 @@ def test_the_type_tunings_cover_their_types_only():
     ({"n_screen": 20, "max_evaluations": 10}, r"--evaluations 10 must be above --screen 20"),
     ({"n_screen": 3, "max_evaluations": 3}, r"--evaluations 3 must be above --screen 3"),
     ({"controller": "ramp", "points": ["x"]}, r"-c 'ramp'.*; --point 'x'"),  # every problem at once
+    ({"noise_draws": 0}, r"--noise-draws: noise draws must be an integer in 1-8 .*found 0"),
     ({"shift": "2-4"}, r"the engine cannot hold the torque through the shift at 2500 rpm / 250 N m \(full load down "
                        r"to 248 N m over the 2-4's engine speeds\)"),
 ])
@@ -135,6 +136,16 @@ def test_a_request_takes_the_types_points_or_the_given_ones():
     assert req.shift_type is ShiftType.PFDS and req.key == "pid-seven-speed-pfds-5-4"
     assert parse_point("3500:Coast").engine_torque is None and parse_point("2000:150").engine_torque == 150.0
     assert scenario_of("5", "4", req.points[0]).shift_type is ShiftType.PFDS
+
+
+def test_a_request_on_more_noise_draws_runs_them_and_says_how_to_reproduce_it():
+    from bondshift.tune_command import _records, reproduce_command
+
+    req = tune_request("pid", "5-4", points=["1500:coast"], noise_draws=3)
+    records = _records(req)
+    assert [r.get("noise_draw") for r in records] == [None, 0, 1, 2]  # the exact run, then three draws of its own
+    assert reproduce_command(req).endswith("--point 1500:coast --noise-draws 3")
+    assert "--noise-draws" not in reproduce_command(tune_request("pid", "5-4", points=["1500:coast"]))
 
 
 def test_an_unknown_gear_is_the_gearbox_error():

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bondshift import results as R  # noqa: N812 (the module under test, short)
+from bondshift.noise_check import FIRST_DRAW
 from shift_control.phases import ShiftType
 from shift_control.pid_shift import PIDShiftSettings
 from shift_control.tunings import tuning_from_dict
@@ -110,6 +111,7 @@ def test_a_type_file_is_the_types_default_with_one_table_per_shift():
     (["--tune", "pid", "PFUS", "5-6", "--gearbox", "simpson-3"], "gearbox 'simpson-3' has no tag for its tunings"),
     (["--tune", "pid", "PFUS", "5-9"], "unknown gear '9' of seven-speed"),
     (["--tune", "pid", "PFUS", "56"], "a shift is written FROM-TO (e.g. '3-4'), found '56'"),
+    (["--tune", "pid", "PFUS", "--noise-draws", "0"], "noise draws must be an integer in 1-8"),
 ])
 def test_a_bad_tuning_command_line_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
@@ -188,3 +190,35 @@ def test_the_tunings_table_is_read_from_the_files():
     row = next(r for r in table if r.startswith("| seven-speed | POUS | 6-7 |"))
     assert f"{tuning('pid', 'pous-6-7').cost:.4f}" in row and "(path)" in row and row.endswith("| - |")
     assert sum(r.startswith("| zf-8hp70 |") for r in table) == 21  # POUS, PFDS and (session 12) PODS pairs
+
+
+def test_more_noise_draws_give_each_point_draws_of_its_own_and_weigh_the_noise_as_one_draw_does():
+    # a search on one draw per point learnt that draw (session 12: the seven-speed's 3 -> 2 PFDS amplified 2 rpm 3 x)
+    one = R.pair_records("3", "2", "PFDS")
+    three = R.pair_records("3", "2", "PFDS", noise_draws=3)
+    assert three[:4] == one  # the same exact runs and the same first draw: one draw is what was stored before
+    draws = [r["noise_draw"] for r in three[2:]]
+    assert draws == [0, 1, 2, 3, 4, 5] and len(set(draws)) == len(draws)  # never the same noise twice
+    assert max(draws) < FIRST_DRAW  # experiment 6b's draws stay unseen
+    assert R.noise_draws_of(one) == 1 and R.noise_draws_of(three) == 3 and R.noise_draws_of(one[:2]) == 0
+    assert R.record_weights(one) == [0.25] * 4  # one draw per point: the plain mean, as every stored cost
+    w = R.record_weights(three)
+    assert sum(w[:2]) == pytest.approx(0.5) and sum(w[2:]) == pytest.approx(0.5) and len(set(w[2:])) == 1
+    assert R.record_weights(one[:2]) == [0.5, 0.5]  # exact speeds only (--noise 0)
+
+
+@pytest.mark.parametrize("draws", [0, 9, 1.5, True])
+def test_a_noise_draw_count_out_of_range_is_refused_before_any_search(draws):
+    with pytest.raises(ValueError, match=f"noise draws must be an integer in 1-{R.MAX_NOISE_DRAWS}.*found"):
+        R.pair_records("3", "2", "PFDS", noise_draws=draws)
+    with pytest.raises(ValueError, match="noise draws must be an integer"):
+        R.retune_jobs(["PFDS"], ["pid"], noise_draws=draws)
+
+
+def test_a_search_on_more_draws_says_so_and_how_to_reproduce_it():
+    found = _found(records=R.pair_records("5", "6", "PFUS", noise_draws=3))
+    t = tuning_from_dict(tomllib.loads(R.pair_tuning_text("mimo_mpc", "PFUS", "5", "6", found, "2026-12-18")),
+                         "mimo_mpc-pfus-5-6.toml")
+    assert len(t.scenarios) == 8 and t.reproduce.endswith("--tune mimo_mpc PFUS 5-6 --noise-draws 3")
+    assert "3 times more with white noise of 2 rpm" in t.procedure and "half each" in t.procedure
+    assert R.retune_jobs(["PFDS"], ["pid"], noise_draws=3)[0]["noise_draws"] == 3

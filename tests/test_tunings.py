@@ -22,16 +22,17 @@ TUNINGS = sorted(all_tunings())
 
 
 def _cost(t, speed_factor: float = 1.0) -> float:
-    """The mean tuning cost of ``t`` over its scenarios, their engine speeds times ``speed_factor``."""
+    """The tuning cost of ``t`` over its scenarios, their engine speeds times ``speed_factor``: the mean, the exact and
+    the noisy runs weighing half each (:func:`bondshift.results.record_weights`; one draw per point: the plain mean)."""
     from bondshift.experiments import tuning_cost
-    from bondshift.results import tuning_scenario
+    from bondshift.results import record_weights, tuning_scenario
 
     costs = []
     for sc in t.scenarios:
         at = dict(sc, engine_speed_rpm=sc["engine_speed_rpm"] * speed_factor)
         costs.append(tuning_cost(t.controller, tuning_scenario(at, t.gearbox), t.durations,
                                  scales=CostScales(**t.scales), tuning_name=t.name))
-    return sum(costs) / len(costs)
+    return sum(w * c for w, c in zip(record_weights(t.scenarios), costs, strict=True))
 
 
 @pytest.mark.parametrize("key", TUNINGS)
