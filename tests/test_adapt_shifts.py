@@ -122,3 +122,27 @@ def test_adapt_command_runs_the_8hp(tmp_path, capsys):
     # the state learnt on the 8HP is refused for the seven-speed
     assert main(["adapt", "--shift", "4-5", "--shifts", "1", "--state", str(state)]) == 2
     assert "'gearbox'" in capsys.readouterr().err
+
+
+def test_a_tcu_that_believes_the_engine_weaker_cuts_at_most_its_share_of_the_torque_the_engine_gives():
+    """A cell that learnt the engine 10 % weaker than it is (a light upshift's bias, learnt with weak packs): the
+    MIMO MPC's planned speed phase had its engine floor at (1 - c_max) of the torque it planned on, and the engine,
+    giving more, was cut by more than the TCU's limit of its torque (session 13: 80.4 % on a learning drive's
+    4 -> 5 at 70 N m, 11 violation samples).  The floor also holds on the torque the engine gives now."""
+    import numpy as np
+
+    from bondshift.adapt import ENGINE_RESERVE_MARGIN, controller_defaults, plant_for, tcu_shift
+    from shift_control.adaptation import CellState, cell_key
+    from shift_control.pid_shift import PIDShiftSettings
+
+    sc = shift_scenario("4-5", speed=2000.0, pedal=0.2)
+    key = cell_key(sc.from_gear, sc.to_gear, sc.engine_torque, sc.engine_speed_rpm, shift_type="POUS")
+    state = AdaptationState(gearbox=sc.params.gearbox.name,
+                            cells={key: CellState(torque_bias=0.9, shifts=3, accepted=3, estimate_weight=3.0)})
+    m, _, used = tcu_shift("mimo_mpc", plant_for(sc, {"friction": 0.8}, 0, 1), state, 0.4,
+                           controller_defaults("mimo_mpc", sc, 0.4), 0.0)
+    res = m["_run"].results
+    cut, given = res["tau_int"], res["tau_engine"] + res["tau_int"]  # the engine's torque before the cut
+    limit = PIDShiftSettings().max_cut_fraction * (1.0 - ENGINE_RESERVE_MARGIN)
+    assert used == key and m["completed"] and m["constraint_violations"] == 0
+    assert np.max(cut / given) <= limit + 1e-4, f"cut {np.max(cut / given):.4f} of the engine's torque (was 0.7938)"
