@@ -267,9 +267,10 @@ speeds only (``--noise 0``)."""
 
 
 MAX_NOISE_DRAWS = 8
-"""The most noisy draws per operating point a tuning search runs (:func:`with_noise`): its draws stay below the first
-one experiment 6b checks with (:data:`bondshift.noise_check.FIRST_DRAW`, 100), so no tuning is judged on a draw it
-was searched on."""
+"""The most noisy draws per operating point a tuning search runs (:func:`with_noise`).  A shipped tuning's search has
+two or three scenarios, so its draws (at most 24) stay below the first one experiment 6b checks with
+(:data:`bondshift.noise_check.FIRST_DRAW`, 100): no shipped tuning is judged on a draw it was searched on
+(``tests/test_retune.py``)."""
 
 
 def with_noise(records: list[dict], noise_rpm: float, draws: int = 1) -> list[dict]:

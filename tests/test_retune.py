@@ -200,6 +200,8 @@ def test_more_noise_draws_give_each_point_draws_of_its_own_and_weigh_the_noise_a
     draws = [r["noise_draw"] for r in three[2:]]
     assert draws == [0, 1, 2, 3, 4, 5] and len(set(draws)) == len(draws)  # never the same noise twice
     assert max(draws) < FIRST_DRAW  # experiment 6b's draws stay unseen
+    widest = max(len(R.type_records(t)) for t in R.TUNING_SCENARIOS) // 2  # a shipped search's scenarios
+    assert widest * R.MAX_NOISE_DRAWS <= FIRST_DRAW  # even at the most draws
     assert R.noise_draws_of(one) == 1 and R.noise_draws_of(three) == 3 and R.noise_draws_of(one[:2]) == 0
     assert R.record_weights(one) == [0.25] * 4  # one draw per point: the plain mean, as every stored cost
     w = R.record_weights(three)
