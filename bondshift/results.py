@@ -284,16 +284,23 @@ def with_noise(records: list[dict], noise_rpm: float, draws: int = 1) -> list[di
     Raises
     ------
     ValueError
-        ``draws`` not an integer in 1 .. :data:`MAX_NOISE_DRAWS`.
+        ``draws`` not an integer in 1 .. :data:`MAX_NOISE_DRAWS` (:func:`check_noise_draws`).
     """
-    if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= MAX_NOISE_DRAWS:
-        raise ValueError(f"noise draws must be an integer in 1-{MAX_NOISE_DRAWS} (noisy runs per operating point), "
-                         f"found {draws!r}")
+    check_noise_draws(draws)
     if noise_rpm <= 0:
         return records
     n = len(records)
     return records + [{**r, "speed_noise_rpm": float(noise_rpm), "noise_draw": k * n + i}
                       for k in range(draws) for i, r in enumerate(records)]
+
+
+def check_noise_draws(draws: object) -> int:
+    """``draws`` if it is a count of noisy runs per operating point a search may run (an integer in
+    1 .. :data:`MAX_NOISE_DRAWS`), else a ValueError saying so."""
+    if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= MAX_NOISE_DRAWS:
+        raise ValueError(f"noise draws must be an integer in 1-{MAX_NOISE_DRAWS} (noisy runs per operating point), "
+                         f"found {draws!r}")
+    return draws
 
 
 def noise_draws_of(records: Sequence[Mapping]) -> int:
@@ -1188,7 +1195,7 @@ def _tune_job(args) -> dict:
         pair_records(*pair, kind, args.gearbox)
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise ValueError(f"--noise must be a speed-sensor noise >= 0 rpm, found {args.noise!r}")
-    with_noise([], args.noise, args.noise_draws)  # a draw count out of range, before any search
+    check_noise_draws(args.noise_draws)  # before any search
     return {"controller": cid, "type": kind, "pair": pair, "gearbox": args.gearbox,
             "path": "choose" if args.choose_path else ("without" if args.without_path else "with"),
             "n_screen": args.n_screen, "max_evaluations": args.max_evaluations, "sweep_points": args.sweep_points,
@@ -1211,7 +1218,7 @@ def retune_jobs(types: Sequence[str], controllers: Sequence[str], gearbox: str =
     ValueError
         For an unknown type, an id without tunings of that kind or a draw count out of range.
     """
-    with_noise([], noise_rpm, noise_draws)
+    check_noise_draws(noise_draws)
     jobs = []
     for name in types:
         t = _shift_type(name)

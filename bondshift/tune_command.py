@@ -127,11 +127,11 @@ def _request_problems(controller: str, n_screen: int, max_evaluations: int,
                       noise_rpm: float = TUNING_NOISE_RPM, noise_draws: int = 1) -> list[str]:
     """What is wrong with the parts of a request that every shift shares: the controller, the search budget and the
     sensor noise."""
-    from .results import with_noise
+    from .results import check_noise_draws
 
     problems = []
     try:
-        with_noise([], 0.0, noise_draws)
+        check_noise_draws(noise_draws)
     except ValueError as exc:
         problems.append(f"--noise-draws: {exc}")
     if isinstance(noise_rpm, bool) or not isinstance(noise_rpm, (int, float)) or not 0 <= noise_rpm <= 100:

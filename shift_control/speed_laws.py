@@ -762,7 +762,7 @@ class MPCSpeedLaw:
             if self.kind != "POUS":
                 e_lo, e_hi = self._path_engine_bounds(t, T_in)
             elif self.trajectory:
-                e_lo, e_hi = self._trajectory_engine_bounds(T_in)
+                e_lo, e_hi = self.trajectory.engine_bounds(T_in)
             else:
                 e_lo, e_hi = (1.0 - self.cmax) * T_in, T_in
             u_min, u_max = self._u_min, self._u_max  # preallocated: no allocation in the sample
@@ -786,7 +786,7 @@ class MPCSpeedLaw:
             lo, hi = self._path_engine_bounds(t, T_in)
             cut = T_in - min(max(engine, lo), hi)  # negative: the engine is raised (a blip)
         elif self.mimo and self.trajectory is not None:
-            lo, hi = self._trajectory_engine_bounds(T_in)
+            lo, hi = self.trajectory.engine_bounds(T_in)
             cut = T_in - min(max(self._e_ff + float(du[1]), lo), hi)  # negative: the engine is raised
         elif self.mimo:
             engine = self._e_ff + float(du[1])
@@ -795,18 +795,6 @@ class MPCSpeedLaw:
             cut = T_in - self._e_ff
         self.law_times.append(time.perf_counter() - t0)
         return SpeedRequest(on, cut)
-
-    def _trajectory_engine_bounds(self, input_torque: float) -> tuple[float, float]:
-        r"""The engine torque the speed phase of a planned POUS may ask for [N m]: the plan's range
-        (:meth:`~shift_control.trajectory.OutputTorquePath.engine_bounds`), its floor raised to
-        :math:`(1 - c_{max})\,T_{in}` of the torque the engine gives now.
-
-        The plan's floor is :math:`(1 - c_{max})` of the torque it was planned on; an engine giving more than that
-        (a TCU that planned on a torque it believed low) was cut by more than :math:`c_{max}` of its torque
-        (session 13: 80.4 % on a learning drive's 4 -> 5 at 70 N m, 11 violation samples).
-        """
-        lo, hi = self.trajectory.engine_bounds()
-        return max(lo, (1.0 - self.cmax) * max(input_torque, 0.0)), hi
 
     @property
     def solver_failures(self) -> int:

@@ -392,9 +392,18 @@ class OutputTorquePath:
             r = front_loaded(r, self.settings.path_exponent)
         return self.D_speed + r * (self.D_end - self.D_speed)
 
-    def engine_bounds(self) -> tuple[float, float]:
-        """``(lowest, highest)`` engine torque the speed phase may ask for [N m]."""
-        return (1.0 - self.cmax) * self.T_in, self.T_max
+    def engine_bounds(self, input_torque: float | None = None) -> tuple[float, float]:
+        r"""``(lowest, highest)`` engine torque the speed phase may ask for [N m].
+
+        The floor is :math:`(1 - c_{max})\,T_{in}` of the torque the path was planned on and, given
+        ``input_torque`` (the torque the engine gives now [N m]), of that too: an engine giving more than the plan
+        (a TCU that planned on a torque it believed low) was otherwise cut by more than :math:`c_{max}` of its
+        torque (session 13: 80.4 % on a learning drive's 4 -> 5 at 70 N m, 11 violation samples).
+        """
+        lo = (1.0 - self.cmax) * self.T_in
+        if input_torque is not None:
+            lo = max(lo, (1.0 - self.cmax) * max(float(input_torque), 0.0))
+        return lo, self.T_max
 
     # --- reinstatement ----------------------------------------------------------------------
     def reinstatement_cut(self, cut_at_lock: float, r: float) -> float:

@@ -133,6 +133,9 @@ def test_speed_phase_drive_falls_to_the_new_gears_level():
     assert d[1] > d[2] > d[3]
     lo, hi = path.engine_bounds()
     assert lo == pytest.approx(0.2 * path.T_in) and hi == 350.0
+    # the floor holds on the torque the engine gives too, where that is above the plan's (never below it)
+    assert path.engine_bounds(1.1 * path.T_in) == (pytest.approx(0.2 * 1.1 * path.T_in), 350.0)
+    assert path.engine_bounds(0.9 * path.T_in)[0] == pytest.approx(lo)
 
 
 @pytest.mark.parametrize("kwargs, match", [
