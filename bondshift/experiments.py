@@ -242,9 +242,10 @@ def _extra_metrics(run: ShiftRun, controller) -> dict:
     res = run.results
     packs = run.scenario.params.gearbox.packs
     bounds = {f"cap_{e}": (0.0, pack.max_dynamic_torque) for e, pack in packs.items() if f"cap_{e}" in res.signals}
-    # the engine may be cut by at most c_max of its torque (not at all when it drags), and raised up to its
-    # full-load torque at its present speed (the drag and the full load move with the speed in the shift)
-    bounds["tau_int"] = (None, MAX_CUT_FRACTION * max(run.scenario.engine_torque, 0.0))
+    # the engine may be cut by at most c_max of the torque it gives at that sample, before the cut (not at all
+    # when it drags), and raised up to its full-load torque at its present speed (the driver's demand, the drag
+    # and the full load move with the engine's speed in the shift)
+    bounds["tau_int"] = (None, MAX_CUT_FRACTION * np.maximum(res["tau_engine"] + res["tau_int"], 0.0))
     bounds["tau_engine"] = (None, "tau_engine_full_load")
     m = compute_metrics(res, vehicle_acceleration="a_vehicle", output_torque="tau_shaft",
                         clutch_elements=tuple(run.metrics["clutch_energy_by_element_J"]), bounds=bounds).as_dict()

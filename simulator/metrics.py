@@ -602,7 +602,7 @@ def _resolve_elements(results: Results, elements: Iterable[str] | None, lookup: 
 
 def constraint_violations(
     results: Results,
-    bounds: Mapping[str, tuple[float | str | None, float | str | None]],
+    bounds: Mapping[str, tuple[float | str | np.ndarray | None, float | str | np.ndarray | None]],
     *,
     window: tuple[float, float] | None = None,
     tol: float = 0.0,
@@ -611,14 +611,17 @@ def constraint_violations(
 
     ``bounds`` maps a signal to ``(lower, upper)``: each a number, the name of another signal (a
     bound that moves sample by sample, e.g. ``"tau_engine_full_load"``, the full-load torque at the
-    engine's present speed, as the upper bound of ``"tau_engine"``) or None for a one-sided bound;
-    a sample violates when ``x < lower - tol`` or ``x > upper + tol`` or ``x`` (or a signal bound)
-    is NaN.
+    engine's present speed, as the upper bound of ``"tau_engine"``), an array of one bound per
+    sample (e.g. a share of another signal: the engine's cut limit, :math:`c_{max}` of its torque
+    at that sample) or None for a one-sided bound; a sample violates when ``x < lower - tol`` or
+    ``x > upper + tol`` or ``x`` (or a signal bound) is NaN.
 
     Raises
     ------
     UnknownSignalError
         If a bounded signal or a signal bound is missing.
+    MetricsError
+        If an array bound has not one value per sample.
     """
     mask = _window_mask(results.time, window)
     bad = np.zeros(results.time.shape, dtype=bool)
@@ -635,9 +638,16 @@ def constraint_violations(
     return int(np.count_nonzero(bad & mask))
 
 
-def _bound_values(results: Results, bound: float | str) -> np.ndarray | float:
-    """A bound as a number or, when it names a signal, that signal's samples."""
-    return np.asarray(results[bound], dtype=float) if isinstance(bound, str) else float(bound)
+def _bound_values(results: Results, bound: float | str | np.ndarray) -> np.ndarray | float:
+    """A bound as a number or, when it names a signal or is an array, one value per sample."""
+    if isinstance(bound, str):
+        return np.asarray(results[bound], dtype=float)
+    if isinstance(bound, np.ndarray):
+        if bound.shape != results.time.shape:
+            raise MetricsError(f"a bound given as an array needs one value per sample ({results.time.size}), "
+                               f"found shape {bound.shape}")
+        return bound.astype(float)
+    return float(bound)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -826,7 +836,7 @@ def compute_metrics(
     jerk_cutoff_hz: float = 10.0,
     jerk_filter_order: int = 2,
     window: tuple[float, float] | None = None,
-    bounds: Mapping[str, tuple[float | None, float | None]] | None = None,
+    bounds: Mapping[str, tuple[float | str | np.ndarray | None, float | str | np.ndarray | None]] | None = None,
     solver_failures: int | None = None,
     torque_reference_window_s: float = 0.1,
     sample_rate_hz: float | None = None,

@@ -230,6 +230,16 @@ def test_a_bound_may_be_another_signal():
         constraint_violations(r, {"tau": (None, "limit")})
 
 
+def test_a_bound_may_be_an_array_of_samples():
+    # the engine's cut at most 80 % of the torque it gives at that sample (its demand moves with its speed)
+    demand = np.array([100.0, 120.0, 140.0, 90.0])
+    r = Results(np.arange(4.0), {"cut": [80.0, 90.0, 113.0, 80.0]})
+    assert constraint_violations(r, {"cut": (None, 0.8 * demand)}) == 2  # 113 > 112, 80 > 72
+    assert constraint_violations(r, {"cut": (None, 0.8 * demand)}, tol=10.0) == 0
+    with pytest.raises(MetricsError, match=r"one value per sample \(4\), found shape \(3,\)"):
+        constraint_violations(r, {"cut": (None, demand[:3])})
+
+
 # --- the summary ----------------------------------------------------------------------------
 
 
