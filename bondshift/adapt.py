@@ -235,19 +235,35 @@ violation, session 11), and a belief 0.25 % high let its cut reach 200.5 N m whe
 limit :math:`c_{max}`."""
 
 
+CUT_BELIEF_SIGMAS = 2.0
+"""How many of the torque estimate's standard deviations the TCU's cut keeps below its limit [-].
+
+The TCU cuts at most :func:`tcu_cut_fraction` of the torque the estimate's lower bound
+:math:`\\hat\\beta - k\\,\\sigma_\\beta` gives (:meth:`~shift_control.estimation.EstimatingController.cut_limit`):
+in a learning drive the estimator read the engine 5 % strong with :math:`\\sigma_\\beta` 0.033 (a 2 -> 3
+under friction -20 %, session 13), 1.5 of its sigma, and the cut asked 57.0 N m where 80 % of the engine's torque
+was 56.0.  Two sigma leave every learning drive of experiment 5d without a violation sample."""
+
+
+def tcu_cut_fraction() -> float:
+    """The largest share of the engine's torque the TCU cuts [-]: :math:`c_{max}` less :data:`ENGINE_RESERVE_MARGIN`
+    of it."""
+    from shift_control.pid_shift import PIDShiftSettings
+
+    return PIDShiftSettings().max_cut_fraction * (1.0 - ENGINE_RESERVE_MARGIN)
+
+
 def controller_for(kind: str, scenario: ShiftScenario, pedal: float, overrides: Mapping[str, object], **objects):
     """The controller ``kind`` (a registry id) for ``scenario`` -- the one place controllers are looked up.
 
     The engine may be raised up to its full load less :data:`ENGINE_RESERVE_MARGIN` of it, and cut by at most
     :math:`c_{max}` less the same share of it (the TCU's torque is a belief); ``overrides`` (flat settings) may set
     ``max_cut_fraction`` itself."""
-    from shift_control.pid_shift import PIDShiftSettings
-
     from .compare import make_controller
     from .scenarios import full_load_limit
 
     e_max = full_load_limit(scenario) * (1.0 - ENGINE_RESERVE_MARGIN)
-    cut = {"max_cut_fraction": PIDShiftSettings().max_cut_fraction * (1.0 - ENGINE_RESERVE_MARGIN)}
+    cut = {"max_cut_fraction": tcu_cut_fraction()}
     return make_controller(kind, scenario, pedal, {**cut, **dict(overrides)}, max_engine_torque=e_max, **objects)
 
 
@@ -351,7 +367,8 @@ def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration:
         output_speed=output_speed_signal(plant.params.gearbox),
         expected_kiss_s=DEFAULT_ACTUATOR.fill_time + DEFAULT_ACTUATOR.dead_time + plant.dt,
         factory=(lambda torque: _tcu_controller(kind, belief(torque), pedal, duration, cell, base)) if power_on
-        else None, replan_time=T_START - plant.dt, pedal_signal="pedal" if pedal_sensor else None)
+        else None, replan_time=T_START - plant.dt, pedal_signal="pedal" if pedal_sensor else None,
+        max_cut_fraction=tcu_cut_fraction(), cut_sigmas=CUT_BELIEF_SIGMAS)
     # the TCU's pressure layer: requests compensated for the cell's learnt actuator time constant
     ctl = LagCompensatingController(ctl, ctl.on, (ctl.on, ctl.off), dt=plant.dt,
                                     model_time_constant=DEFAULT_ACTUATOR.time_constant,

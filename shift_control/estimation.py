@@ -279,7 +279,7 @@ class FrictionTorqueEstimator:
         sb, sm = (_number("prior_std beta", prior_std[0], positive=True),
                   _number("prior_std mu", prior_std[1], positive=True))
         self.P = np.diag([sb * sb, sm * sm])
-        self.prior = self.theta.copy()
+        self.prior, self.prior_std = self.theta.copy(), (sb, sm)
         self.other_gain = self.prior[1] if other_gain is None else _number("other_gain", other_gain, positive=True)
         self.history: list[tuple[float, float, float, float, float, int]] = []
         self._window: list[tuple] = []
@@ -486,13 +486,26 @@ class EstimatingController:
         When the measurement has ``pedal_signal`` (the accelerator pedal the TCU reads [-]; None: not read), a
         shift in which it moved by more than ``pedal_tolerance`` between ``PREP``'s start and the
         end of the shift is observed as disturbed (:attr:`ShiftObservation.disturbed`).
+    max_cut_fraction, cut_sigmas
+        With ``max_cut_fraction`` :math:`c` (the share of the engine's torque the TCU may cut, in (0, 1); None:
+        the controller's own limit only) the intervention is bounded by :math:`c` of the torque the estimate's
+        lower bound gives, :meth:`cut_limit`: the controller plans on :math:`\\hat\\beta`, but a belief
+        :math:`k\\,\\sigma_\\beta` high (``cut_sigmas`` :math:`k \\ge 0`) would cut the true engine beyond
+        :math:`c`.  A bounded request is told to the controller: the engine signal it reads next is lowered by
+        what it asked beyond the bound, so the torque it computes before its cut stays the engine's.
+
+    Attributes
+    ----------
+    cut_bounded
+        Samples in which the intervention was bounded by :meth:`cut_limit`.
     """
 
     def __init__(self, controller, estimator: FrictionTorqueEstimator, *, output_speed: str, other_gain: float = 1.0,
                  online: bool = True, engine_signal: str = "e(engine_torque)", input_speed: str = "f(turbine)",
                  kiss_threshold: float = 1.0, expected_kiss_s: float = 0.13, factory=None,
                  replan_time: float = math.inf, friction_rate: float = 0.003, pedal_signal: str | None = "pedal",
-                 pedal_tolerance: float = 0.05, intervention_input: str = "tau_int"):
+                 pedal_tolerance: float = 0.05, intervention_input: str = "tau_int",
+                 max_cut_fraction: float | None = None, cut_sigmas: float = 2.0):
         if not isinstance(estimator, FrictionTorqueEstimator):
             raise EstimatorError(f"estimator must be a FrictionTorqueEstimator, found {type(estimator).__name__}")
         for name in ("machine", "on", "off"):
@@ -510,6 +523,13 @@ class EstimatingController:
         self.pedal_signal = pedal_signal
         self.intervention_input = intervention_input
         self.pedal_tolerance = _number("pedal_tolerance", pedal_tolerance, nonnegative=True)
+        if max_cut_fraction is not None and not 0.0 < _number("max_cut_fraction", max_cut_fraction) < 1.0:
+            raise EstimatorError(f"max_cut_fraction must be in (0, 1) (a share of the engine's torque), found "
+                                 f"{max_cut_fraction!r}")
+        self.max_cut_fraction = None if max_cut_fraction is None else float(max_cut_fraction)
+        self.cut_sigmas = _number("cut_sigmas", cut_sigmas, nonnegative=True)
+        self.cut_bounded = 0
+        self._gap = 0.0  # the controller's last intervention request less the one applied [N m]
         self.replanned_torque: float | None = None
         self._mu = float(estimator.prior[1])
         self.samples: list[tuple[float, float, float, float, float]] = []  # t, beta, mu applied, flare, cap
@@ -524,6 +544,24 @@ class EstimatingController:
         if not self.online:
             return float(self.estimator.prior[0]), float(self.estimator.prior[1])
         return self.estimator.beta, self._mu
+
+    def cut_limit(self, believed_torque: float) -> float:
+        """The largest intervention [N m] for an engine the TCU believes gives ``believed_torque`` [N m] before the cut.
+
+        .. math::
+
+            \\tau_{max} = c\\,\\max(0, T_b)\\,\\max\\!\\Big(0,\\ 1 - \\frac{k\\,\\sigma_\\beta}{\\hat\\beta}\\Big),
+
+        :math:`c` of the torque at the estimate's lower bound :math:`\\hat\\beta - k\\,\\sigma_\\beta` (the
+        applied estimate :meth:`gains` and its :math:`\\sigma_\\beta`: the estimator's present one online, the
+        prior's without); infinite without ``max_cut_fraction``.
+        """
+        if self.max_cut_fraction is None:
+            return math.inf
+        beta = self.gains()[0]
+        sigma = self.estimator.std[0] if self.online else self.estimator.prior_std[0]
+        share = max(0.0, 1.0 - self.cut_sigmas * sigma / beta) if beta > 0 else 0.0
+        return self.max_cut_fraction * max(0.0, float(believed_torque)) * share
 
     def elements(self) -> tuple[str, str]:
         """``(acting, other)``: the wrapped controller's elements, the acting one first."""
@@ -566,11 +604,16 @@ class EstimatingController:
         if self.online:
             self._mu += max(-self.friction_rate, min(self.friction_rate, self.estimator.mu - self._mu))
         beta, mu = self.gains()
-        s[self.engine_signal] = beta * te
+        s[self.engine_signal] = beta * te - self._gap
         s[f"cap({act})"] = mu * float(s[f"cap({act})"])
         s[f"cap({other})"] = self.other_gain * float(s[f"cap({other})"])
         cmd = inner(Measurement(meas.time, s, meas.locked))
-        tau = float(cmd.inputs.get(self.intervention_input, 0.0))
+        asked = float(cmd.inputs.get(self.intervention_input, 0.0))
+        tau = min(asked, self.cut_limit(beta * te + (self._tau or 0.0)))
+        if tau < asked:
+            self.cut_bounded += 1
+            cmd = type(cmd)({**cmd.inputs, self.intervention_input: tau}, cmd.capacity)
+        self._gap = asked - tau
         if self._tau is not None and tau != self._tau:  # the signal read now had the previous intervention
             self.estimator.input_step(-(tau - self._tau) / beta)  # told units: true step over beta
         self._tau = tau

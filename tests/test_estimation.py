@@ -59,3 +59,41 @@ def test_pack_spread_is_seeded_and_within_its_range():
     assert a == replace(NOMINAL, friction_spread=0.2, seed=3).pack_friction_scales
     assert a != replace(NOMINAL, friction_spread=0.2, seed=4).pack_friction_scales
     assert all(0.8 <= v <= 1.2 for v in a.values())
+
+
+def _light_upshift(max_cut_fraction):
+    """The learning drive's 2 -> 3 at pedal 0.2 (70 N m) by a TCU whose belief of the engine is 5 % high."""
+    from bondshift.adapt import T_START, controller_for, shift_scenario
+
+    plant = shift_scenario("2-3", "POUS", speed=2000, pedal=0.2)
+    belief = replace(plant, engine_torque=1.05 * plant.engine_torque)
+    est = FrictionTorqueEstimator(estimator_model(belief, plan_for(belief)), prior=(1.05, 1.0),
+                                  prior_std=(0.033, 0.05))
+    inner = controller_for("mimo_mpc", belief, plant.pedal, {"speed_time": 0.4, "t_start": T_START})
+    ctl = EstimatingController(inner, est, online=False, output_speed=output_speed_signal(plant.params.gearbox),
+                               max_cut_fraction=max_cut_fraction)
+    res = run_shift(plant, ctl, "mimo_mpc").results
+    engine = res["tau_engine"] + res["tau_int"]  # the engine's torque before the cut, at each sample
+    return ctl, max(float(c / e) for c, e in zip(res["tau_int"], engine, strict=True) if e > 1.0)
+
+
+def test_the_cut_is_bounded_on_the_torque_estimate_s_lower_bound():
+    # planned on a belief 5 % high the controller's own limit (79.2 % of the belief) cuts the true engine by more
+    # than 80 %; bounded at 79.2 % of the torque at beta - 2 sigma (1.05 - 0.066) it stays below 79.2 % of it
+    unbounded, share = _light_upshift(None)
+    assert share > 0.80 and unbounded.cut_bounded == 0
+    bounded, share = _light_upshift(0.792)
+    assert bounded.cut_bounded > 0 and share < 0.792
+    assert bounded.cut_limit(100.0) == pytest.approx(0.792 * 100.0 * (1 - 2 * 0.033 / 1.05))
+    assert bounded.inner.machine.done and bounded.inner.machine.timeouts == 0
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"max_cut_fraction": 1.2}, r"max_cut_fraction must be in \(0, 1\) \(a share of the engine's torque\), found 1.2"),
+    ({"max_cut_fraction": 0.0}, r"max_cut_fraction must be in \(0, 1\)"),
+    ({"max_cut_fraction": 0.8, "cut_sigmas": -1.0}, r"cut_sigmas must be >= 0, found -1.0"),
+])
+def test_bad_cut_bounds_are_refused(kwargs, match):
+    est = FrictionTorqueEstimator(estimator_model(NOMINAL, plan_for(NOMINAL)))
+    with pytest.raises(EstimatorError, match=match):
+        EstimatingController(make_controller("pid", NOMINAL, 0.4), est, output_speed="f(output)", **kwargs)

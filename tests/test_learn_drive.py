@@ -116,11 +116,31 @@ def test_the_road_figure_draws_both_starts_per_gearbox_and_refuses_nothing_to_dr
         road_figure(rows, tmp_path / "none.png", controller="pid")
 
 
-def test_a_shift_of_the_drive_that_did_not_complete_is_named_not_hidden(tmp_path, capsys):
-    """The 8HP's PID under friction -20 %: its 7 -> 8 at 70 N m times out in the second round (experiment 5d)."""
-    state = tmp_path / "car.json"
-    assert main(["learn-drive", "--state", str(state), "--gearbox", "zf-8hp70", "-c", "pid", "--vary", "friction=0.8",
-                 "--vary", "speed_noise=2"]) == 0
-    out = capsys.readouterr().out
-    assert "not completed: 1 of 28 shifts of the drive, 7-8 POUS (round 2)" in out
-    assert any(x.split()[:4] == ["2", "7-8", "POUS", "no"] for x in out.splitlines())
+def test_a_shift_of_the_drive_that_did_not_complete_is_named_not_hidden(tmp_path, monkeypatch):
+    """A shift of the drive that timed out is named in the table and the summary line (session 13: the 8HP's PID
+    7 -> 8 at 70 N m under friction -20 %; since the cut is bounded on the torque estimate's lower bound, session
+    14, every shift of experiment 5d completes, so the drive's result is marked here)."""
+    import bondshift.learn_drive as ld
+
+    real = ld.run_learn_drive
+
+    def one_timed_out(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res["shifts"][1]["completed"] = False
+        return res
+
+    monkeypatch.setattr(ld, "run_learn_drive", one_timed_out)
+    out = ld.learn_command("pid", ["friction=0.8"], str(tmp_path / "car.json"),
+                           drive=LearnDrive(rounds=1, coast_downshifts=False))
+    assert "not completed: 1 of 6 shifts of the drive, 2-3 POUS (round 1)" in out
+    assert any(x.split()[:4] == ["1", "2-3", "POUS", "no"] for x in out.splitlines())
+
+
+def test_the_drive_cuts_the_engine_within_its_limit_on_a_torque_belief_that_errs():
+    """Experiment 5d's seven-speed drive under friction -20 % with 2 rpm of noise: in the 2 -> 3 of its second
+    round the estimator reads the engine 5 % strong (sigma 0.033), and the MIMO MPC's cut, planned on that belief,
+    reached 81 % of the engine's torque (one violation sample, session 13); bounded on the estimate's lower
+    bound, every shift of the drive is within the limit."""
+    res = run_learn_drive("mimo_mpc", {"friction": 0.8, "speed_noise": REAL_SENSOR_NOISE_RPM})
+    assert len(res["shifts"]) == 24 and all(r["completed"] for r in res["shifts"])
+    assert [r["constraint_violations"] for r in res["shifts"]] == [0] * 24
