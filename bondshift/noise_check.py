@@ -15,7 +15,6 @@ noisy shift is still below the PID's worst.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -31,22 +30,17 @@ FIRST_DRAW = 100
 
 
 def noise_cases(gearbox: str = "") -> list[tuple[str, str, object, int, object]]:
-    """``(from, to, type, point index, point)`` of experiment 6 on ``gearbox`` ("" the seven-speed: every type of each
-    neighbouring pair; another gearbox: :func:`bondshift.results.gearbox_cases`, POUS up, PFDS and PODS down)."""
-    from gearbox_models.gearboxes import as_gearbox
-    from shift_control.phases import ShiftType
+    """``(from, to, type, point index, point)`` of experiment 6 on ``gearbox`` ("" the seven-speed: every single-step
+    shift in every type it occurs in, :func:`~shift_control.strategy.all_single_step_shifts`, the upshifts first;
+    another gearbox: :func:`bondshift.results.gearbox_cases`, POUS up, PFDS and PODS down)."""
+    from shift_control.strategy import all_single_step_shifts
 
     from .results import POINTS, gearbox_cases
 
     if gearbox not in ("", "seven-speed"):
         return [(x, y, k, i, p) for x, y, k in gearbox_cases(gearbox) for i, p in enumerate(POINTS[k])]
-    gears = list(as_gearbox(None).forward_gears)
-    out = []
-    for a, b in itertools.pairwise(gears):
-        for x, y in ((a, b), (b, a)):
-            kinds = (ShiftType.POUS, ShiftType.PFUS) if x == a else (ShiftType.PODS, ShiftType.PFDS)
-            out += [(x, y, k, i, p) for k in kinds for i, p in enumerate(POINTS[k])]
-    return out
+    return [(c.from_gear, c.to_gear, c.shift_type, i, p) for c in all_single_step_shifts()
+            for i, p in enumerate(POINTS[c.shift_type])]
 
 
 def _peak_jerk(controller: str, scenario) -> float:

@@ -298,8 +298,12 @@ class ShiftController:
             return req.oncoming, 0.0, req.cut
         if phase is Phase.REINST:
             r = min(1.0, (t - t0) / self.machine.settings.reinst_time)
-            path = self.trajectory if self.trajectory is not None else self.kickdown
-            cut = path.reinstatement_cut(cut0, r) if path is not None else (1.0 - r) * cut0
+            if self.trajectory is not None:
+                cut = self.trajectory.reinstatement_cut(cut0, r, sig.input_torque)
+            elif self.kickdown is not None:
+                cut = self.kickdown.reinstatement_cut(cut0, r)
+            else:
+                cut = (1.0 - r) * cut0
             return on0 + r * (self._clamp(meas) - on0), 0.0, cut
         return self._clamp(meas), 0.0, 0.0
 

@@ -265,8 +265,8 @@ class TrajectoryPIDLaw:
         t0 = time.perf_counter()
         out = self.pid.step(t, signals.slip, signals.input_torque, signals.input_speed)
         clutch, engine = trajectory_feedforward(self.trajectory, self.pid, np.array([t]), self.dt, self.preview,
-                                                self.capacity)
-        lo, hi = self.trajectory.engine_bounds()
+                                                self.capacity, signals.input_torque)
+        lo, hi = self.trajectory.engine_bounds(signals.input_torque)
         engine = min(max(float(engine[0]) - (out.capacity - out.feedforward) / self.k_on, lo), hi)
         self.step_times.append(time.perf_counter() - t0)
         return SpeedRequest(float(clutch[0]), signals.input_torque - engine)
@@ -310,19 +310,21 @@ def start_trajectory(pid: SpeedPhasePID, trajectory: OutputTorquePath, t: float,
 
 
 def trajectory_feedforward(trajectory: OutputTorquePath, pid: SpeedPhasePID, tu: np.ndarray, dt: float,
-                           preview: float, capacity: float) -> tuple[np.ndarray, np.ndarray]:
+                           preview: float, capacity: float,
+                           input_torque: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Clutch request and engine torque [N m] at the times ``tu`` from the drive level and the profile.
 
     The planned output torque :math:`i_{new} D(t)` and the profile's input acceleration
     :math:`\\dot\\omega_r = G \\dot s_r + i_{new}\\dot\\omega_{out}` through the trajectory's
     inversion: the clutch at :math:`t + t_p` (actuator preview), the engine (which acts at once)
     at the middle of the sample, :math:`t + h/2`; clipped to ``[0, capacity]`` and the engine
-    bounds.
+    bounds (:meth:`~shift_control.trajectory.OutputTorquePath.engine_bounds` of ``input_torque``, the torque the
+    engine gives now [N m], when given).
     """
     p, inv = pid.profile, trajectory.inversion
     i_new, G = pid.plan.to_ratio, pid.G
     tp, tm = tu + preview, tu + 0.5 * dt
-    lo, hi = trajectory.engine_bounds()
+    lo, hi = trajectory.engine_bounds(input_torque)
     out = [i_new * trajectory.drive(x) for x in (tp, tm)]
     acc = [trajectory.output_acceleration(P) for P in out]
     w_dot = [G * p.derivative(x) + i_new * a for x, a in zip((tp, tm), acc, strict=True)]
@@ -670,8 +672,9 @@ class MPCSpeedLaw:
             signals.oncoming_capacity, signals.offgoing_torque), duration,
             origin=self.trajectory.speed_phase_origin(t, signals.offgoing_torque))
 
-    def _trajectory_feedforward(self, tu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return trajectory_feedforward(self.trajectory, self.pid, tu, self.dt, self.preview, self.capacity)
+    def _trajectory_feedforward(self, tu: np.ndarray, input_torque: float) -> tuple[np.ndarray, np.ndarray]:
+        return trajectory_feedforward(self.trajectory, self.pid, tu, self.dt, self.preview, self.capacity,
+                                      input_torque)
 
     def _pous_output(self, t: float, signals: ShiftSignals) -> None:
         """POUS: the output speed of the reference, predicted with the plan's acceleration until a landing is overdue.
@@ -735,7 +738,7 @@ class MPCSpeedLaw:
         if self.kind != "POUS":
             u_ff, engine_ff = self._type_feedforward(tu, T_in, drag)
         elif self.trajectory is not None:
-            u_ff, engine_ff = self._trajectory_feedforward(tu)
+            u_ff, engine_ff = self._trajectory_feedforward(tu, T_in)
         else:
             engine_ff = T_in - self._cut(tu, T_in)
             u_ff = self._clutch_feedforward(tu, T_in) if self.tuning.feedforward else np.zeros(tu.size)

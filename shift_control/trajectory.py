@@ -406,11 +406,18 @@ class OutputTorquePath:
         return lo, self.T_max
 
     # --- reinstatement ----------------------------------------------------------------------
-    def reinstatement_cut(self, cut_at_lock: float, r: float) -> float:
+    def reinstatement_cut(self, cut_at_lock: float, r: float, input_torque: float | None = None) -> float:
         """The cut [N m] in ``REINST``: the cut at lock-up faded out smoothly as ``r`` goes 0 -> 1.
 
         :math:`c = c_0 (1 + \\cos \\pi r)/2`: the clutch is locked, so the engine torque goes
-        straight to the output and the fade has zero slope at both ends (no step in jerk).
+        straight to the output and the fade has zero slope at both ends (no step in jerk).  Given
+        ``input_torque`` (the torque the engine gives now, before the cut [N m]) the engine stays at or above
+        :meth:`engine_bounds`' floor of it: the fade starts flat, and an engine whose torque falls with its speed
+        after the lock was otherwise cut by more than :math:`c_{max}` of it (80.7 % in a 3 -> 4 at 70 N m planned
+        10 % low, session 14).
         """
         r = min(max(r, 0.0), 1.0)
-        return cut_at_lock * 0.5 * (1.0 + math.cos(math.pi * r))
+        cut = cut_at_lock * 0.5 * (1.0 + math.cos(math.pi * r))
+        if input_torque is None:
+            return cut
+        return min(cut, max(0.0, float(input_torque) - self.engine_bounds(input_torque)[0]))

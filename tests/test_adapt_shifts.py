@@ -1,6 +1,7 @@
 """Issue 14 on every shift: the estimator and adaptation of each shift type, ``adapt --type``, a real pedal change."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -146,3 +147,22 @@ def test_a_tcu_that_believes_the_engine_weaker_cuts_at_most_its_share_of_the_tor
     limit = PIDShiftSettings().max_cut_fraction * (1.0 - ENGINE_RESERVE_MARGIN)
     assert used == key and m["completed"] and m["constraint_violations"] == 0
     assert np.max(cut / given) <= limit + 1e-4, f"cut {np.max(cut / given):.4f} of the engine's torque (was 0.7938)"
+
+
+@pytest.mark.parametrize("shift", ["3-4", "1-2"])
+def test_the_plan_with_pid_feedback_cuts_at_most_its_share_of_the_torque_the_engine_gives(shift):
+    """``pid_trajectory`` planned on an engine 10 % weaker than it is: its speed phase, its feedforward and its
+    reinstatement held the floor of the torque planned on, and the engine was cut by 82 % of its torque (session 14:
+    the 3 -> 4 at 70 N m; 81.9 % on the 1 -> 2).  Each holds the floor of the torque the engine gives now."""
+    import numpy as np
+
+    from bondshift.adapt import T_START, controller_for
+    from bondshift.scenarios import run_shift
+
+    sc = shift_scenario(shift, speed=2000.0, pedal=0.2)
+    belief = replace(sc, engine_torque=0.9 * sc.engine_torque)
+    ctl = controller_for("pid_trajectory", belief, sc.pedal, {"speed_time": 0.4, "t_start": T_START})
+    res = run_shift(sc, ctl, "pid_trajectory").results
+    share = res["tau_int"] / (res["tau_engine"] + res["tau_int"])  # of the engine's torque before the cut
+    assert ctl.machine.done and ctl.machine.timeouts == 0
+    assert float(np.max(share)) <= 0.80, f"cut {float(np.max(share)):.4f} of the engine's torque"

@@ -138,6 +138,19 @@ def test_speed_phase_drive_falls_to_the_new_gears_level():
     assert path.engine_bounds(0.9 * path.T_in)[0] == pytest.approx(lo)
 
 
+def test_the_reinstatement_fades_the_cut_within_the_engines_present_floor():
+    path = _path()
+    cut0 = 0.8 * path.T_in  # the cut at lock-up: the limit of the torque planned on
+    assert path.reinstatement_cut(cut0, 0.0) == pytest.approx(cut0)
+    assert path.reinstatement_cut(cut0, 0.5) == pytest.approx(0.5 * cut0)
+    assert path.reinstatement_cut(cut0, 1.0) == pytest.approx(0.0, abs=1e-12)
+    # an engine giving 10 % less after the lock is cut by at most down to the floor (1 - c_max) of the plan's torque
+    now = 0.9 * path.T_in
+    assert path.reinstatement_cut(cut0, 0.0, now) == pytest.approx(now - 0.2 * path.T_in)
+    assert path.reinstatement_cut(cut0, 0.9, now) == pytest.approx(path.reinstatement_cut(cut0, 0.9))
+    assert path.reinstatement_cut(cut0, 0.0, -5.0) == 0.0
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"handover_time": 0.0}, "handover_time"),
     ({"handover_time": float("inf")}, "handover_time"),
