@@ -83,6 +83,8 @@ VARIATIONS: Mapping[str, tuple[str, float, float, str]] = {
     "fill_volume": ("fill_volume_scale", 0.0, 3.0, "fill volume over the nominal (1.2 = +20 %)"),
     "torque_estimate": ("torque_estimate_scale", 0.0, 3.0, "engine-torque signal over the true torque (1.2)"),
     "speed_noise": ("speed_noise_rpm", 0.0, 100.0, "speed-sensor noise [rpm, 1 sigma] (2)"),
+    "clutch_torque_sensor": ("clutch_torque_sensor", 0.0, 1.0, "1: the TCU reads the clutch torques; 0: it "
+                             "observes them from the derived modes and the output-shaft torque (experiment 6c)"),
     "seed": ("seed", 0.0, 2.0**31, "seed of the pack spread and the noise (integer)"),
 }
 """``--vary KEY=VALUE`` keys: (scenario field, lowest, highest, meaning).  ``friction``, ``actuator_lag``,
@@ -126,6 +128,8 @@ def parse_variations(items: Sequence[str] | Mapping[str, float]) -> dict[str, fl
                              f"{'(' if key in _STRICT_LOW else '['}{lo:g}, {hi:g}] ({meaning})")
         if key == "seed" and v != int(v):
             raise AdaptError(f"--vary seed={v:g}: must be an integer")
+        if key == "clutch_torque_sensor" and v not in (0.0, 1.0):
+            raise AdaptError(f"--vary clutch_torque_sensor={v:g}: must be 0 (observed) or 1 (read)")
         out[key] = float(v)
     return out
 
@@ -202,7 +206,8 @@ def plant_for(base: ShiftScenario, variations: Mapping[str, float], index: int, 
     The packs are the same in every shift (one ``seed``); the sensor noise is a new draw in each
     (``noise_draw``, default ``index``: a real sensor's noise does not repeat from shift to shift).
     """
-    fields = {VARIATIONS[k][0]: (int(v) if k == "seed" else v) for k, v in variations.items() if VARIATIONS[k][0]}
+    kinds = {"seed": int, "clutch_torque_sensor": bool}
+    fields = {VARIATIONS[k][0]: kinds.get(k, float)(v) for k, v in variations.items() if VARIATIONS[k][0]}
     drift = variations.get("friction_drift", 0.0) * (index / max(shifts - 1, 1))
     fields["friction_scale"] = fields.get("friction_scale", 1.0) * (1.0 + drift)
     return replace(base, **fields, noise_draw=index if noise_draw is None else int(noise_draw))
@@ -268,7 +273,12 @@ def controller_for(kind: str, scenario: ShiftScenario, pedal: float, overrides: 
 
 
 def _tcu_controller(kind: str, belief: ShiftScenario, pedal: float, duration: float, cell, base) -> object:
-    """The controller planned for ``belief`` with the cell's fill time and handover applied."""
+    """The controller planned for ``belief`` with the cell's fill time and handover applied; without a clutch torque
+    sensor (:attr:`~bondshift.scenarios.ShiftScenario.clutch_torque_sensor`) reading the clutch torques from the
+    shift's derived modes and the output-shaft torque (:func:`bondshift.torque_sensing.observed`), inside the
+    estimator: with the capacities in true torque."""
+    from .torque_sensing import observed
+
     settings: dict[str, object] = {"speed_time": float(duration), "t_start": T_START}
     objects = {}
     if base.get("trajectory") is not None:
@@ -279,7 +289,7 @@ def _tcu_controller(kind: str, belief: ShiftScenario, pedal: float, duration: fl
     ctl = controller_for(kind, belief, pedal, settings, **objects)
     ctl.machine.settings = replace(ctl.machine.settings, fill_time=ctl.machine.settings.fill_time
                                    + cell.fill_offset_s)
-    return ctl
+    return ctl if belief.clutch_torque_sensor else observed(ctl, belief)
 
 
 def controller_defaults(kind: str, scenario: ShiftScenario, duration: float) -> dict:
@@ -376,7 +386,8 @@ def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration:
     at, new_pedal = pedal_change if pedal_change is not None else (math.inf, None)
     # the sensors' errors inside, the driver (and the TCU's pedal sensor) outside: the scenario's own sensing off
     stack = PedalDriver(SensedController(ctl, plant, pedal), pedal, T_START + at, new_pedal)
-    run = run_shift(replace(plant, torque_estimate_scale=1.0, speed_noise_rpm=0.0), stack, kind)
+    run = run_shift(replace(plant, torque_estimate_scale=1.0, speed_noise_rpm=0.0, clutch_torque_sensor=True), stack,
+                    kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl.inner))
     final = final_locked(run)
@@ -482,8 +493,10 @@ def run_sequence(kind: str = "mimo_mpc", variations: Mapping[str, float] | Seque
         raise AdaptError(f"adaptation state of gearbox {state.gearbox!r} for a shift of {gearbox!r}")
     base = controller_defaults(kind, base_scenario, duration)
     noise = var.get("speed_noise", 0.0)
-    if nominal is None:
-        m, _, _ = tcu_shift(kind, base_scenario, AdaptationState(gearbox=gearbox), duration, base, 0.0)
+    if nominal is None:  # the same stack (and sensors) on the nominal plant
+        sensing = {"clutch_torque_sensor": bool(var["clutch_torque_sensor"])} if "clutch_torque_sensor" in var else {}
+        m, _, _ = tcu_shift(kind, replace(base_scenario, **sensing), AdaptationState(gearbox=gearbox), duration, base,
+                            0.0)
         nominal = row_of(m)
     rows = []
     for i in range(shifts):
@@ -768,6 +781,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "(both gearboxes) and the 3 -> 4 sequences started from one (bondshift.learn_drive)")
     ap.add_argument("--road-figure", default="docs/img/learn_drive_road.png", help="with --learn-drive: the road's "
                     "figure (bondshift.learn_drive.road_figure; empty: none)")
+    ap.add_argument("--no-clutch-torque-sensor", action="store_true", help="the 3 -> 4 table with a TCU that observes "
+                    "the clutch torques (clutch_torque_sensor=0 in every case; experiment 6c); no figures")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
@@ -808,7 +823,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                            for r in rows})
         print(f"wall {time.perf_counter() - t0:.0f} s; {machine_note()}")
         return 0
-    rows = experiment(args.shifts or 10, progress=say)
+    cases = EXPERIMENT_VARIATIONS
+    if args.no_clutch_torque_sensor:
+        cases = {k: {**v, "clutch_torque_sensor": 0.0} for k, v in cases.items()}
+        args.figure = args.convergence = ""
+    rows = experiment(args.shifts or 10, cases=cases, progress=say)
     print(summary(rows, markdown=args.markdown))
     for r in rows:
         if r["controller"] == "mimo_mpc" or r["adapt"]:

@@ -168,6 +168,11 @@ class ShiftScenario:
     speed_noise_rpm
         Standard deviation of white noise on every speed the controller reads (turbine, gearbox
         output, the clutch slips) [rpm], >= 0, seeded by ``seed``.
+    clutch_torque_sensor
+        True (default): the controller reads the shift elements' transmitted torques (the simulator's).  False:
+        it has no such sensor and reads what the shift's derived modes give from the engine torque, the
+        capacities and the output-shaft torque (:class:`~shift_control.torque_observer.TorqueObserver`,
+        experiment 6c); the controller must then be a shift controller (with a plan).
     seed
         Seed of the pack spread and of the sensor noise (an integer >= 0).
     noise_draw
@@ -204,6 +209,7 @@ class ShiftScenario:
     fill_volume_scale: float = 1.0
     torque_estimate_scale: float = 1.0
     speed_noise_rpm: float = 0.0
+    clutch_torque_sensor: bool = True
     seed: int = 0
     noise_draw: int = 0
     gearbox: str = ""
@@ -238,6 +244,8 @@ class ShiftScenario:
                                 f"{self.friction_spread!r}")
         if not (_finite(self.speed_noise_rpm) and self.speed_noise_rpm >= 0):
             raise ScenarioError(f"speed_noise_rpm must be a non-negative number [rpm], found {self.speed_noise_rpm!r}")
+        if not isinstance(self.clutch_torque_sensor, bool):
+            raise ScenarioError(f"clutch_torque_sensor must be True or False, found {self.clutch_torque_sensor!r}")
         for name in ("seed", "noise_draw"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -644,6 +652,8 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
     plant = build_plant(scenario.friction, scenario.params, scenario.friction_scale, pack_scales=pack_scales)
     storage, pedal = initial_state(plant, scenario)
     controller = controller or ramp_controller(scenario, pedal)
+    if not scenario.clutch_torque_sensor:
+        controller = _without_clutch_torque_sensor(controller, scenario)
     if scenario.torque_estimate_scale != 1.0 or scenario.speed_noise_rpm > 0:
         controller = SensedController(controller, scenario, pedal)
     gb = scenario.params.gearbox
@@ -686,6 +696,17 @@ def run_shift(scenario: ShiftScenario = ShiftScenario(), controller=None, name: 
         metrics["torque_response_s"] = torque_response(results.time, results["tau_shaft"],
                                                        min(p.start for p in results.phases))
     return ShiftRun(scenario, results, metrics, raw, wall)
+
+
+def _without_clutch_torque_sensor(controller, scenario: ShiftScenario):
+    """``controller`` reading the clutch torques from the shift's derived modes
+    (:attr:`ShiftScenario.clutch_torque_sensor` False), refused for a controller without a plan."""
+    from .torque_sensing import observed
+
+    if not all(hasattr(controller, k) for k in ("plan", "on", "off")):
+        raise ScenarioError(f"clutch_torque_sensor=False observes the clutch torques through a shift controller's "
+                            f"plan; {type(controller).__name__} has none (use a shift controller, or keep the sensor)")
+    return observed(controller, scenario)
 
 
 class SensedController:

@@ -110,9 +110,12 @@ def vehicle_output_inertia(params) -> float:
 
 
 @cache
-def _gearbox_functions(params, locked: tuple[str, ...], output_inertia: float = 0.0):
+def _gearbox_functions(params, locked: tuple[str, ...], output_inertia: float = 0.0, reactions: tuple[str, ...] = ()):
     """Generated functions of a gearbox mode (``locked`` elements), engine side lumped into the input member
-    and ``output_inertia`` [kg m^2] (the vehicle, :func:`vehicle_output_inertia`; 0: none) into the output member."""
+    and ``output_inertia`` [kg m^2] (the vehicle, :func:`vehicle_output_inertia`; 0: none) into the output member.
+
+    Outputs :data:`OUTPUT_NAMES`, then ``e(<element>)`` of each of ``reactions`` (locked elements: their reaction
+    torques [N m])."""
     from dataclasses import replace
 
     from codegen import make_functions
@@ -125,8 +128,9 @@ def _gearbox_functions(params, locked: tuple[str, ...], output_inertia: float = 
     graph = replace(gb, inertias=tuple(inertias.items())).bond_graph()
     outputs = dict(zip(OUTPUT_NAMES, (f"f({gb.inertia_element(gb.input)})", f"f({gb.inertia_element(gb.output)})"),
                        strict=True))
+    outputs.update({f"e({e})": f"e({e})" for e in reactions})
     name = "_".join(("".join(c if c.isalnum() else "_" for c in gb.name), "mode", *locked,
-                     *(("vehicle",) if output_inertia else ())))
+                     *(("vehicle",) if output_inertia else ()), *(("reactions", *reactions) if reactions else ())))
     return make_functions(graph.derive({e: "locked" for e in locked}), outputs, parameters={}, jacobians=False,
                           inputs=list(_gearbox_inputs(gb)), name=name)
 
