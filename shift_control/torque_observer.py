@@ -39,7 +39,7 @@ elements locked (a tie-up, one sample at a handover) is statically indeterminate
 then taken at its capacity, slipping, in the old gear.
 
 The observer records its estimates beside the plant's values while the measurement still has them
-(:attr:`TorqueObserver.trace`); the controller never sees the plant's torques.  Experiment 6c
+(``TorqueObserver.trace``); the controller never sees the plant's torques.  Experiment 6c
 (``python -m bondshift.torque_sensing``) measures what the stack loses with them.
 """
 
