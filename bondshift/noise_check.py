@@ -22,7 +22,7 @@ from dataclasses import replace
 
 from .text_table import text_table
 
-__all__ = ["FIRST_DRAW", "noise_cases", "noise_check", "noise_summary"]
+__all__ = ["FIRST_DRAW", "case_scenarios", "noise_cases", "noise_check", "noise_summary"]
 
 FIRST_DRAW = 100
 """The first noise draw of the check: draws the tuning searches never saw (theirs are 0, 1, ... per scenario,
@@ -43,6 +43,17 @@ def noise_cases(gearbox: str = "") -> list[tuple[str, str, object, int, object]]
             for i, p in enumerate(POINTS[c.shift_type])]
 
 
+def case_scenarios(gearboxes: Sequence[str] = ("", "zf-8hp70"), shifts: Sequence[str] | None = None):
+    """``(gearbox, shift type, point index, point, scenario)`` of every case of :func:`noise_cases` on ``gearboxes``,
+    the scenario on exact speeds; ``shifts`` (``"FROM-TO"`` names) keeps only those shifts' cases."""
+    from .results import scenario_of
+
+    for gearbox in gearboxes:
+        for a, b, kind, i, point in noise_cases(gearbox):
+            if shifts is None or f"{a}-{b}" in shifts:
+                yield gearbox, kind, i, point, scenario_of(a, b, point, gearbox)
+
+
 def _peak_jerk(controller: str, scenario) -> float:
     from .compare import make_controller
     from .scenarios import run_shift
@@ -61,27 +72,22 @@ def noise_check(gearboxes: Sequence[str] = ("", "zf-8hp70"), controllers: Sequen
     Returns one row per case: ``gearbox``, ``shift``, ``type``, ``point``, and per controller ``<id>_exact`` and
     ``<id>_noisy`` (the worst draw) [m/s^3].
     """
-    from .results import scenario_of
     from .scenarios import REAL_SENSOR_NOISE_RPM
 
     noise = REAL_SENSOR_NOISE_RPM if noise is None else float(noise)
     if not (math.isfinite(noise) and noise > 0) or isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"noise must be > 0 rpm and draws an integer >= 1, found {noise!r} and {draws!r}")
     rows = []
-    for gearbox in gearboxes:
-        for a, b, kind, i, point in noise_cases(gearbox):
-            if shifts is not None and f"{a}-{b}" not in shifts:
-                continue
-            sc = scenario_of(a, b, point, gearbox)
-            row = {"gearbox": gearbox or "seven-speed", "shift": f"{a}-{b}", "type": kind.value, "point": i + 1,
-                   "label": point.label()}
-            for c in controllers:
-                row[f"{c}_exact"] = _peak_jerk(c, sc)
-                row[f"{c}_noisy"] = max(_peak_jerk(c, replace(sc, speed_noise_rpm=noise, noise_draw=FIRST_DRAW + d))
-                                        for d in range(draws))
-            rows.append(row)
-            if progress:
-                progress(f"{row['gearbox']} {row['shift']} {row['type']} {row['label']}")
+    for gearbox, kind, i, point, sc in case_scenarios(gearboxes, shifts):
+        row = {"gearbox": gearbox or "seven-speed", "shift": f"{sc.from_gear}-{sc.to_gear}", "type": kind.value,
+               "point": i + 1, "label": point.label()}
+        for c in controllers:
+            row[f"{c}_exact"] = _peak_jerk(c, sc)
+            row[f"{c}_noisy"] = max(_peak_jerk(c, replace(sc, speed_noise_rpm=noise, noise_draw=FIRST_DRAW + d))
+                                    for d in range(draws))
+        rows.append(row)
+        if progress:
+            progress(f"{row['gearbox']} {row['shift']} {row['type']} {row['label']}")
     return rows
 
 

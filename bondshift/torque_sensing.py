@@ -84,28 +84,24 @@ def sensing_check(gearboxes: Sequence[str] = ("", "zf-8hp70"), controllers: Sequ
     sensing and speed (``exact``, ``noisy``) ``peak_jerk_mps3``, ``clutch_energy_J``, ``constraint_violations`` and
     ``completed`` as ``row[sensing][speed]``.
     """
-    from .noise_check import FIRST_DRAW, noise_cases
-    from .results import scenario_of
+    from .noise_check import FIRST_DRAW, case_scenarios
     from .scenarios import REAL_SENSOR_NOISE_RPM
 
     noise = REAL_SENSOR_NOISE_RPM if noise is None else float(noise)
     if not (math.isfinite(noise) and noise > 0):
         raise ValueError(f"noise must be a positive number of rpm, found {noise!r}")
     rows = []
-    for gearbox in gearboxes:
-        for a, b, kind, _, point in noise_cases(gearbox):
-            if shifts is not None and f"{a}-{b}" not in shifts:
-                continue
-            exact = scenario_of(a, b, point, gearbox)
-            noisy = replace(exact, speed_noise_rpm=noise, noise_draw=FIRST_DRAW)
-            for c in controllers:
-                row = {"gearbox": gearbox or "seven-speed", "shift": f"{a}-{b}", "type": kind.value,
-                       "label": point.label(), "controller": c}
-                for sensing in SENSINGS:
-                    row[sensing] = {"exact": _metrics(c, exact, sensing), "noisy": _metrics(c, noisy, sensing)}
-                rows.append(row)
-            if progress:
-                progress(f"{gearbox or 'seven-speed'} {a}-{b} {kind.value} {point.label()}")
+    for gearbox, kind, _, point, exact in case_scenarios(gearboxes, shifts):
+        noisy = replace(exact, speed_noise_rpm=noise, noise_draw=FIRST_DRAW)
+        shift = f"{exact.from_gear}-{exact.to_gear}"
+        for c in controllers:
+            row = {"gearbox": gearbox or "seven-speed", "shift": shift, "type": kind.value, "label": point.label(),
+                   "controller": c}
+            for sensing in SENSINGS:
+                row[sensing] = {"exact": _metrics(c, exact, sensing), "noisy": _metrics(c, noisy, sensing)}
+            rows.append(row)
+        if progress:
+            progress(f"{gearbox or 'seven-speed'} {shift} {kind.value} {point.label()}")
     return rows
 
 
