@@ -402,7 +402,8 @@ def adapt(
     vary: Annotated[
         list[str] | None,
         typer.Option("--vary", help="Plant variation KEY=VALUE (repeatable): friction, friction_spread, "
-                     "friction_drift, actuator_lag, fill_volume, torque_estimate, speed_noise [rpm], seed."),
+                     "friction_drift, actuator_lag, fill_volume, torque_estimate, speed_noise [rpm], "
+                     "clutch_torque_sensor (0: observed), seed."),
     ] = None,
     shifts: Annotated[int, typer.Option("--shifts", help="Consecutive shifts in the sequence.")] = 10,
     no_adapt: Annotated[bool, typer.Option("--no-adapt", help="No shift-to-shift learning (online estimation "
