@@ -27,7 +27,7 @@ from dataclasses import replace
 
 from .text_table import text_table
 
-__all__ = ["SENSINGS", "observed", "sensing_check", "sensing_summary"]
+__all__ = ["SENSINGS", "observed", "sensing_check", "sensing_figure", "sensing_summary"]
 
 SENSINGS = ("plant", "output sensor", "speeds only")
 """How the controller gets its torques (module docstring), in table order."""
@@ -151,6 +151,56 @@ def _same(row: Mapping, sensing: str, speed: str, rel: float = 1e-3) -> bool:
     return all(abs(a[k] - b[k]) <= rel * abs(b[k]) for k in ("peak_jerk_mps3", "clutch_energy_J"))
 
 
+def sensing_figure(path, shift: str = "3-4", shift_type: str = "POUS", gearbox: str = "",
+                   controller: str = "mimo_mpc"):
+    """Experiment 6c as a picture: through one shift, the offgoing clutch's torque and the output torque the
+    observer takes, with an output-shaft torque sensor and from the speeds only, against the plant's; the
+    phases shaded.  Written atomically to ``path``; returns it."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from shift_control.phases import ShiftType
+
+    from .compare import make_controller
+    from .files import atomic_output
+    from .results import POINTS, scenario_of
+    from .scenarios import run_shift
+
+    a, _, b = shift.partition("-")
+    kind = ShiftType(shift_type)
+    sc = scenario_of(a, b, POINTS[kind][0], gearbox)
+    traces, phases = {}, []
+    for label, out in (("output sensor", False), ("speeds only", True)):
+        obs = observed(make_controller(controller, sc, sc.pedal, {}), sc, output_torque=out)
+        run = run_shift(sc, obs, controller)
+        traces[label] = np.array(obs.trace)
+        phases = run.results.phases
+    fig = Figure(figsize=(10, 5.6))
+    axes = fig.subplots(2, 1, sharex=True)
+    plant = traces["output sensor"]
+    for ax, (col, what) in zip(axes, ((2, "offgoing clutch torque [N m]"), (3, "gearbox output torque [N m]")),
+                               strict=True):
+        for ph, shade in zip(phases, ("#f0f0f0", "#dde8f5", "#f5e6d0", "#e3f0dd"), strict=False):
+            ax.axvspan(ph.start, ph.end, color=shade, lw=0)
+            ax.text(0.5 * (ph.start + ph.end), 1.0, ph.name, transform=ax.get_xaxis_transform(), ha="center",
+                    va="bottom", fontsize=7)
+        ax.plot(plant[:, 0], plant[:, col + 3], "k-", lw=2.2, label="plant (the simulator's)")
+        for label, style in (("output sensor", "C0--"), ("speeds only", "C3:")):
+            tr = traces[label]
+            if col == 3 and label == "output sensor":
+                continue  # measured: the plant's
+            ax.plot(tr[:, 0], tr[:, col], style, lw=1.4, label=f"observed, {label}")
+        ax.set_ylabel(what)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{gearbox or 'seven-speed'} {shift} {shift_type}, {controller}: the torques a TCU without clutch "
+                 "torque sensors takes (experiment 6c)", fontsize=9)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m bondshift.torque_sensing [--markdown] [--noise RPM]``: experiment 6c."""
     import argparse
@@ -161,11 +211,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bondshift.torque_sensing", description=main.__doc__)
     ap.add_argument("--markdown", action="store_true", help="Markdown tables")
     ap.add_argument("--noise", type=float, default=None, help="speed-sensor noise of the noisy runs [rpm] (2)")
+    ap.add_argument("--figure", default="docs/img/torque_observer.png", help="the 3 -> 4's torques, observed and the "
+                    "plant's (empty: none)")
     args = ap.parse_args(argv)
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
     rows = sensing_check(noise=args.noise)
     print(sensing_summary(rows, markdown=args.markdown))
+    if args.figure:
+        print("wrote", sensing_figure(args.figure))
     print(f"\nwall {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -54,3 +54,10 @@ def test_the_adapting_tcu_runs_without_a_clutch_torque_sensor_and_the_key_is_che
     assert all(s["completed"] and s["constraint_violations"] == 0 for s in r["shifts"])
     with pytest.raises(AdaptError, match=r"--vary clutch_torque_sensor=0.5: must be 0 \(observed\) or 1 \(read\)"):
         parse_variations(["clutch_torque_sensor=0.5"])
+
+
+def test_the_figure_draws_the_observed_torques_against_the_plants(tmp_path):
+    from bondshift.torque_sensing import sensing_figure
+
+    path = sensing_figure(tmp_path / "observer.png", shift="3-2", shift_type="PFDS")
+    assert path.stat().st_size > 20_000
