@@ -21,6 +21,8 @@ __all__ = [
     "OUTPUT_NAMES",
     "ModelInversion",
     "SpeedPhaseShift",
+    "gearbox_inputs",
+    "mode_functions",
     "model_disturbances",
     "slows_input",
     "speed_phase_model",
@@ -133,6 +135,21 @@ def _gearbox_functions(params, locked: tuple[str, ...], output_inertia: float = 
                      *(("vehicle",) if output_inertia else ()), *(("reactions", *reactions) if reactions else ())))
     return make_functions(graph.derive({e: "locked" for e in locked}), outputs, parameters={}, jacobians=False,
                           inputs=list(_gearbox_inputs(gb)), name=name)
+
+
+def mode_functions(params, locked, output_inertia: float = 0.0, reactions=()):
+    """The generated functions (:class:`~codegen.functions.ModeFunctions`) of the gearbox mode that locks ``locked``:
+    inputs :math:`u = (T_{e_1}, \\dots, T_{out}, T_{in})` (every element's torque, the output's, the engine's, with
+    the engine side lumped into the input member and ``output_inertia`` [kg m^2] into the output member), outputs
+    :data:`OUTPUT_NAMES` and then ``e(<element>)`` of each of ``reactions`` (locked elements' reaction torques [N m]).
+    Cached per powertrain and arguments."""
+    return _gearbox_functions(params, tuple(sorted(locked)), float(output_inertia), tuple(reactions))
+
+
+def gearbox_inputs(gearbox) -> tuple[str, ...]:
+    """Names of :func:`mode_functions`' inputs, in order: ``tau_<element>`` of every element, ``tau_out``,
+    ``tau_in``."""
+    return _gearbox_inputs(gearbox)
 
 
 class ModelInversion:

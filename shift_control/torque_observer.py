@@ -8,7 +8,7 @@ none of these: it has speed sensors, the capacities it commands (pressure to tor
 friction gain) and the engine torque the engine controller reports.  :class:`TorqueObserver` stands
 between the measurement and a shift controller and replaces the plant's clutch and output torques by
 what those give through the gearbox's derived modes (the generated functions of
-:mod:`shift_control.prediction`, engine, pump and turbine lumped into the input member):
+:func:`shift_control.prediction.mode_functions`, engine, pump and turbine lumped into the input member):
 
 .. math::
 
@@ -72,10 +72,10 @@ class _ModeMap:
     """One mode's numbers: the speed rows :math:`CB` and the reaction rows :math:`D_r` of its locked elements."""
 
     def __init__(self, params, locked: tuple[str, ...], reactions: tuple[str, ...]):
-        from .prediction import _gearbox_functions, _gearbox_inputs
+        from .prediction import gearbox_inputs, mode_functions
 
-        names = _gearbox_inputs(params.gearbox)
-        _, B, C, D = _gearbox_functions(params, tuple(sorted(locked)), 0.0, reactions).continuous()
+        names = gearbox_inputs(params.gearbox)
+        _, B, C, D = mode_functions(params, locked, reactions=reactions).continuous()
         self.index = {n: i for i, n in enumerate(names)}
         self.CB = (C @ B)[:2]
         self.D = D[2:]
