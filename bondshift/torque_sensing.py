@@ -217,10 +217,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{datetime.date.today().isoformat()}, {machine_note()}")
     t0 = time.perf_counter()
     rows = sensing_check(noise=args.noise)
-    print(sensing_summary(rows, markdown=args.markdown))
-    if args.figure:
-        print("wrote", sensing_figure(args.figure))
-    print(f"\nwall {time.perf_counter() - t0:.0f} s")
+    wrote = [f"wrote {sensing_figure(args.figure)}"] if args.figure else []
+    wall = f"\nwall {time.perf_counter() - t0:.0f} s"
+    print("\n".join([sensing_summary(rows, markdown=args.markdown), *wrote, wall]))
     return 0
 
 
