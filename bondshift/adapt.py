@@ -39,10 +39,9 @@ from shift_control.phases import manipulated_clutch
 
 from .files import atomic_output
 from .scenarios import (
-    GEARBOX_PREFIX,
     REAL_SENSOR_NOISE_RPM,
     ShiftScenario,
-    final_locked,
+    final_swap,
     gear_numbers,
     output_speed_signal,
     run_shift,
@@ -390,9 +389,8 @@ def tcu_shift(kind: str, plant: ShiftScenario, state: AdaptationState, duration:
                     kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl.inner))
-    final = final_locked(run)
     inner = ctl.inner
-    m["completed"] = bool(GEARBOX_PREFIX + plan.oncoming in final and GEARBOX_PREFIX + plan.offgoing not in final)
+    m["completed"] = all(final_swap(run))
     m["_run"], m["_estimator"] = run, est
     m["phase_timeouts"] = int(inner.machine.timeouts)
     act = HydraulicActuator(clutch=plant.params.gearbox.pack(plan.oncoming))  # the oncoming pack: k_T, limit

@@ -98,16 +98,15 @@ def shift_context(scenario: ShiftScenario, pedal: float) -> ShiftContext:
     rigid with the input, :func:`bondshift.scenarios.ramp_controller`).
     """
     from gearbox_models.shift_table import shift_elements_of_shift
-    from shift_control.speed_laws import SignalNames
 
     from .experiments import plan_for
-    from .scenarios import _input_side_inertia, full_load_limit, output_speed_signal
+    from .scenarios import _input_side_inertia, full_load_limit, signal_names
 
     p = scenario.params
     gb = p.gearbox
     off, on, stay = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, gb)
     limits = {GEARBOX_PREFIX + e: gb.pack(e).max_dynamic_torque for e in (off, on, *stay)}
-    signals = SignalNames(output_speed=output_speed_signal(gb), output_torque_scale=1.0 / p.final_drive_ratio)
+    signals = signal_names(p)
     return ShiftContext(plan_for(scenario), dt=scenario.dt, inputs={"pedal": pedal, "grade": scenario.grade},
                         capacity_limit=limits, held={LOCKUP: LOCKUP_CAPACITY}, element_prefix=GEARBOX_PREFIX,
                         signals=signals, params=p, max_engine_torque=full_load_limit(scenario),

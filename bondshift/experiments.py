@@ -59,7 +59,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controllers.pid import PIDGains
-from gearbox_models.shift_table import shift_elements_of_shift
 from gearbox_models.vehicle_parameters import rpm
 from shift_control.mpc_tuning import MPCTuning
 from shift_control.phases import ShiftType
@@ -71,11 +70,10 @@ from shift_control.tuning import CostScales, shift_cost
 from shift_control.tunings import MIMO_TRAJECTORY, TRAJECTORY_PID_GAINS
 
 from .scenarios import (
-    GEARBOX_PREFIX,
     ShiftRun,
     ShiftScenario,
     build_plant,
-    final_locked,
+    final_swap,
     gear_numbers,
     initial_state,
     run_shift,
@@ -334,10 +332,9 @@ def evaluate(kind: str, scenario: ShiftScenario = NOMINAL, duration: float = 0.4
     run = run_shift(scenario, ctl, kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl))
-    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
-    final = final_locked(run)
+    on_locked, off_released = final_swap(run)
     m.update(controller=kind, target_s=float(duration), wall_time_s=run.wall_time_s,
-             oncoming_locked=GEARBOX_PREFIX + on in final, offgoing_released=GEARBOX_PREFIX + off not in final,
+             oncoming_locked=on_locked, offgoing_released=off_released,
              cost_target_s=cost_target(ctl, scenario, duration))
     m["_run"] = run
     m["_controller"] = ctl

@@ -35,8 +35,8 @@ from dataclasses import dataclass, replace
 from shift_control.registry import label
 from simulator import Command, Measurement
 
-from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, make_controller, plan_for
-from .scenarios import GEARBOX_PREFIX, ShiftScenario, final_locked, run_shift
+from .experiments import CONTROLLERS, NOMINAL, ROW_KEYS, _extra_metrics, make_controller
+from .scenarios import ShiftScenario, final_swap, run_shift
 from .text_table import text_table
 
 __all__ = [
@@ -196,9 +196,7 @@ def perturbed_run(kind: str, perturbation: Perturbation, scenario: ShiftScenario
     row.update({k: m[k] for k in (*ROW_KEYS, "speed_tracking_rms_rads", "phase_timeouts")})
     if kind == "ramp":
         row["phase_timeouts"] = inner.timeouts
-    final = final_locked(run)
-    plan = plan_for(plant)
-    row["completed"] = bool(GEARBOX_PREFIX + plan.oncoming in final and GEARBOX_PREFIX + plan.offgoing not in final)
+    row["completed"] = all(final_swap(run))
     row["wall_time_s"] = time.perf_counter() - t0
     return row
 

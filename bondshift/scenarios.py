@@ -50,6 +50,7 @@ __all__ = [
     "coast_torque",
     "controller_limits",
     "final_locked",
+    "final_swap",
     "full_load_limit",
     "gear_capacities",
     "output_speed_signal",
@@ -58,6 +59,7 @@ __all__ = [
     "ramp_for_plan",
     "run_shift",
     "shift_actuator_parameters",
+    "signal_names",
     "steady_state",
     "tidy_signals",
 ]
@@ -774,6 +776,24 @@ def final_locked(run: ShiftRun) -> frozenset[str]:
         elif sw.old == "locked":
             locked.discard(sw.element)
     return frozenset(locked)
+
+
+def final_swap(run: ShiftRun) -> tuple[bool, bool]:
+    """``(oncoming locked, offgoing released)`` at the end of ``run``: its shift's two elements (from the gearbox's
+    shift table) against :func:`final_locked`."""
+    sc = run.scenario
+    off, on, _ = shift_elements_of_shift(sc.from_gear, sc.to_gear, sc.params.gearbox)
+    final = final_locked(run)
+    return GEARBOX_PREFIX + on in final, GEARBOX_PREFIX + off not in final
+
+
+def signal_names(params: PowertrainParameters):
+    """The :class:`~shift_control.speed_laws.SignalNames` a shift controller reads in this powertrain: the gearbox's
+    output speed signal and the output torque through the final drive."""
+    from shift_control.speed_laws import SignalNames
+
+    return SignalNames(output_speed=output_speed_signal(params.gearbox),
+                       output_torque_scale=1.0 / params.final_drive_ratio)
 
 
 def full_load_limit(scenario: ShiftScenario) -> float:

@@ -37,13 +37,11 @@ def observed(ctl, scenario, *, output_torque: bool = False):
     """``ctl`` reading the clutch torques a TCU knows instead of the plant's: from the shift's derived modes, the
     engine torque and the capacities (:class:`~shift_control.torque_observer.TorqueObserver`), with the output
     torque measured (an output-shaft torque sensor) or, with ``output_torque``, observed too (speeds only)."""
-    from shift_control.speed_laws import SignalNames
     from shift_control.torque_observer import TorqueObserver
 
-    from .scenarios import output_speed_signal
+    from .scenarios import signal_names
 
-    sig = getattr(ctl, "sig", None) or SignalNames(output_speed=output_speed_signal(scenario.params.gearbox),
-                                                     output_torque_scale=1.0 / scenario.params.final_drive_ratio)
+    sig = getattr(ctl, "sig", None) or signal_names(scenario.params)
     return TorqueObserver(ctl, scenario.params, signals=sig, output_torque=output_torque)
 
 
@@ -57,19 +55,15 @@ def _observed(kind: str, scenario, sensing: str):
 
 def _metrics(kind: str, scenario, sensing: str) -> dict:
     """Peak jerk [m/s^3], clutch heat [J], violation samples and completion of one run."""
-    from gearbox_models.shift_table import shift_elements_of_shift
-
     from .experiments import _extra_metrics
-    from .scenarios import GEARBOX_PREFIX, final_locked, run_shift
+    from .scenarios import final_swap, run_shift
 
     ctl = _observed(kind, scenario, sensing)
     run = run_shift(scenario, ctl, kind)
     m = dict(run.metrics)
     m.update(_extra_metrics(run, ctl))
-    off, on, _ = shift_elements_of_shift(scenario.from_gear, scenario.to_gear, scenario.params.gearbox)
-    final = final_locked(run)
     timeouts = int(ctl.machine.timeouts) if hasattr(ctl, "machine") else 0
-    done = GEARBOX_PREFIX + on in final and GEARBOX_PREFIX + off not in final and timeouts == 0
+    done = all(final_swap(run)) and timeouts == 0
     return {"peak_jerk_mps3": float(m["peak_jerk_mps3"]), "clutch_energy_J": float(m["clutch_energy_J"]),
             "constraint_violations": int(m["constraint_violations"]), "completed": bool(done)}
 
