@@ -24,6 +24,8 @@ generic :mod:`controllers`:
 * :mod:`shift_control.adaptation`: shift-to-shift adaptation per shift and operating point;
 * :mod:`shift_control.actuator_adaptation`: the actuator's time constant, identified from a
   shift and compensated in the next;
+* :mod:`shift_control.optimal_shift`: the least-heat open-loop schedule of a torque-first shift on the simulator's
+  own mode functions (what a controller could reach at given limits);
 * :mod:`shift_control.errors`: the error they raise.
 
 May import :mod:`bondgraph`, :mod:`gearbox_models`, :mod:`codegen`, :mod:`simulator` and

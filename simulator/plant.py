@@ -349,7 +349,22 @@ class _BufferedFunction:
 
 
 class ModePlant:
-    """One mode of a :class:`HybridPlant`: integrator, guards, outputs, state mapping."""
+    r"""One mode of a :class:`HybridPlant`: integrator, guards, outputs, state mapping.
+
+    Attributes
+    ----------
+    derivative
+        :math:`\dot x = f(x, u, c, \sigma)` (CasADi ``SXFunction``: states, external inputs, capacities [N m] and
+        slip signs of every switchable element).
+    symbolic_outputs
+        The outputs ``e(..)``/``f(..)`` of every one-port, same arguments, as a differentiable ``SXFunction``
+        (``outputs``, which the simulation calls, may be compiled).
+    symbolic_guards
+        The guards (locked: :math:`|\tau| - c^s`, slipping: :math:`\sigma\,\omega`), same arguments, differentiable
+        (``guards`` may be compiled).
+    symbolic_flows
+        The flows of every inertia of the plant (``HybridPlant.inertias`` order) from ``(x, u)`` [rad/s, m/s].
+    """
 
     def __init__(self, plant: HybridPlant, locked: frozenset[str]):
         self.plant = plant
@@ -409,6 +424,10 @@ class ModePlant:
                 guards.append(sigma[k] * y[index[f"f({e})"]])
         self.outputs = ca.Function("outputs", [x, u_ext, cap, sigma], [y], ["x", "u", "cap", "sigma"], ["y"])
         self.guards = ca.Function("guards", [x, u_ext, cap, sigma], [ca.vertcat(*guards)])
+        # the symbolic functions stay differentiable (an optimal control problem on this mode needs them:
+        # shift_control.optimal_shift); the ``outputs`` and ``guards`` the simulation calls may be replaced by compiled
+        # ones (:meth:`_compile`)
+        self.symbolic_outputs, self.symbolic_guards = self.outputs, self.guards
         self.output_names = names
         self.output_index = index
         self.derivative = ca.Function("xdot", [x, u_ext, cap, sigma], [xdot], ["x", "u", "cap", "sigma"], ["xdot"])
@@ -423,6 +442,7 @@ class ModePlant:
         p = self.plant
         flows = ca.vertcat(*[y0[index[f"f({n})"]] for n in p.inertias]) if p.inertias else ca.SX(0, 1)
         self._kinematics = ca.Function("kinematics", [x, u_ext], [flows, ca.jacobian(flows, x)])
+        self.symbolic_flows = ca.Function("flows", [x, u_ext], [flows], ["x", "u"], ["v"])
         self._inertia_states = np.array(
             [i for i, n in enumerate(self.state_elements) if isinstance(p.graph.elements[n], I)], dtype=int)
         self._masses = np.array([p.storage_parameter[n] for n in p.inertias], dtype=float)
