@@ -20,9 +20,12 @@ subject to
   :math:`N_2`, then the *new gear*; the state carried over each switch with the flows (no impact: the offgoing
   element breaks loose, the oncoming one locks at zero slip);
 * **consistency with the simulator's events**: the offgoing element holds in the torque phase with a margin
-  (:math:`|\tau_{off}| \le c^s_{off} - 2 - 0.02\,c_{off}` at every sample and step end) and breaks loose at the
-  switch (reaction at its static capacity); the oncoming element slips at least ``min_slip`` in the speed phase
-  and reaches zero slip at its end, then holds;
+  (:math:`|\tau_{off}| \le c^s_{off} - 2 - 0.02\,c_{off}` at every sample and step end, and at
+  :data:`HOLD_UNTIL` of the last sample) and breaks loose at the switch released (capacity at most
+  :data:`RELEASED`, reaction :data:`BREAK_LOOSE` beyond its static capacity); the oncoming element slips at least
+  ``min_slip`` in the speed phase (and above ``synchronised_share`` of its start until ``synchronised_time``),
+  reaches zero slip at its end crossing it at :data:`LOCK_SLIP_RATE` or faster, then holds with
+  :data:`LOCK_MARGIN`;
 * **the actuators** (:class:`gearbox_models.actuator.HydraulicActuator`): capacity
   :math:`c_{k+1} = r_k + (c_k - r_k)\,e^{-h/\tau}` within the pressure rate limit, the request :math:`r` one
   dead time ahead; a release request drives the pressure to zero (capacity stops at 0: the chamber drains), so an
@@ -35,9 +38,11 @@ subject to
   :math:`|a_{k+1} - a_k|/h` at most ``peak_sample_jerk`` (without it the optimum hides a 25 Hz vibration under the
   metric's 10 Hz filter).
 
-The torque-phase length :math:`N_1` is searched over given candidates; the speed phase :math:`N_2` is fixed (the
-duration compared).  The result is a *feasible* schedule (IPOPT finds a local optimum): an upper bound on the least
-heat, and a proof that the heat it reaches is reachable at those limits.  What it leaves out: measurement, noise
+The objective also carries :data:`SMOOTHING` times the squared sample-to-sample changes of the oncoming request and
+the intervention (no chatter where the limits leave room).  The torque-phase length :math:`N_1` is searched over
+given candidates; the speed phase :math:`N_2` is fixed (the duration compared).  The result is a *feasible*
+schedule (IPOPT finds a local optimum): an upper bound on the least heat, and a proof that the heat it reaches is
+reachable at those limits.  What it leaves out: measurement, noise
 and model error (an open-loop schedule on the nominal plant, not a controller); STS shifts (speed phase first: a
 kick-down, a coast upshift) are not built.
 """
@@ -90,6 +95,7 @@ static capacity, slipping the way of its reaction for a moment; with 3 N m there
 left the plan by 0.009 m/s^2, the lock came 3 ms early and the peak jerk after it 12 % high."""
 
 EXPAND = False
+"""Expand the problem to SX before IPOPT: measured slower (86 s against 51 s for a row's search), so off."""
 
 SMOOTHING = 1e-6
 """Weight [kJ/(N m)^2] of the squared sample-to-sample changes of the oncoming request and the intervention in the
