@@ -62,7 +62,7 @@ from gearbox_models.powertrain import ENGINE, ENGINE_TORQUE, VEHICLE
 from simulator import Command, HybridPlant
 from simulator.metrics import jerk as filtered_jerk
 
-from .errors import ShiftControlError
+from .errors import ShiftControlError, check_finite
 from .phases import Phase
 from .ramps import PhaseLog
 
@@ -266,15 +266,11 @@ class ScheduleController:
 
 
 def _positive(name: str, v: object) -> float:
-    if not _finite(name, v) > 0:
-        raise OptimalShiftError(f"{name} must be positive, found {v!r}")
-    return float(v)
+    return check_finite(name, v, positive=True, error=OptimalShiftError)
 
 
 def _finite(name: str, v: object) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-        raise OptimalShiftError(f"{name} must be a finite number, found {v!r}")
-    return float(v)
+    return check_finite(name, v, error=OptimalShiftError)
 
 
 def jerk_matrix(n: int, dt: float, relative_floor: float = 1e-5) -> ca.DM:
